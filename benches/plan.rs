@@ -1,7 +1,8 @@
 //! Planner latency: `grasp::plan` (back-projection, height map, segmentation,
 //! candidates, collision checks, digs) on 320×240 simulated frames with
 //! sensor depth. The target is ≤ 5 ms per frame on one core; the planner is
-//! single-threaded, so criterion's figure is that.
+//! single-threaded, so criterion's figure is that. Also: the true depth with no
+//! sensor mask (what a predicted-depth request plans on) and 640×480 frames.
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use quaygrasp::grasp::{plan, DepthImage, GripperSpec, PlanRequest, Workspace};
@@ -22,15 +23,32 @@ struct Input {
 }
 
 fn input(scenario: Scenario, seed: u64, index: u64, bulk: Option<bool>) -> Input {
+    input_sized(scenario, seed, index, bulk, (320, 240), true)
+}
+
+/// A frame at `size`, planned on its sensor depth or (`sensor` false) its true depth.
+fn input_sized(
+    scenario: Scenario,
+    seed: u64,
+    index: u64,
+    bulk: Option<bool>,
+    size: (u32, u32),
+    sensor: bool,
+) -> Input {
     let spec = SceneSpec {
         sensor: true,
         bulk,
         ..Default::default()
     };
-    let f = sim::simulate(scenario, seed, index, 320, 240, &spec);
+    let f = sim::simulate(scenario, seed, index, size.0, size.1, &spec);
     let s = &f.scene;
+    let data = if sensor {
+        f.images.sensor_depth.clone().unwrap()
+    } else {
+        f.images.depth.clone()
+    };
     Input {
-        depth: DepthImage::new(320, 240, f.images.sensor_depth.clone().unwrap()),
+        depth: DepthImage::new(size.0, size.1, data),
         camera: s.camera,
         gripper: GripperSpec::from(&s.gripper),
         workspace: s.structure.as_ref().map(Workspace::from),
@@ -48,6 +66,14 @@ fn bench_plan(c: &mut Criterion) {
         ("hold_unit", input(Scenario::Hold, 2024, 12, Some(false))),
         ("hold_bulk", input(Scenario::Hold, 2024, 7, Some(true))),
         ("bench", input(Scenario::Bench, 77, 3, None)),
+        (
+            "hold_unit_true_depth",
+            input_sized(Scenario::Hold, 2024, 12, Some(false), (320, 240), false),
+        ),
+        (
+            "hold_unit_640x480",
+            input_sized(Scenario::Hold, 2024, 12, Some(false), (640, 480), true),
+        ),
     ];
     let mut g = c.benchmark_group("plan_320x240");
     g.sample_size(30);

@@ -1,0 +1,35 @@
+//! Sensor-depth fusion (`depth::fusion::fuse`): the robust scale/shift fit, the
+//! per-tile local correction and the fill of sensor holes, at 320×240 and 640×480.
+//! The "prediction" is the true depth with a 7% scale error, a 0.3 m shift and a
+//! deterministic ripple, so the fit has real work to do.
+
+use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use quaygrasp::depth::fusion;
+use quaygrasp::sim::{self, Scenario, SceneSpec};
+
+fn bench_fusion(c: &mut Criterion) {
+    let spec = SceneSpec {
+        sensor: true,
+        ..Default::default()
+    };
+    let mut g = c.benchmark_group("fusion");
+    g.sample_size(40);
+    for (w, h) in [(320u32, 240u32), (640, 480)] {
+        let f = sim::simulate(Scenario::Hold, 2024, 12, w, h, &spec);
+        let sensor = f.images.sensor_depth.clone().expect("sensor");
+        let predicted: Vec<f32> = f
+            .images
+            .depth
+            .iter()
+            .enumerate()
+            .map(|(i, &z)| 1.07 * z + 0.3 + 0.05 * ((i % 97) as f32 / 97.0 - 0.5))
+            .collect();
+        g.bench_function(format!("fuse_{w}x{h}"), |b| {
+            b.iter(|| fusion::fuse(black_box(&sensor), &predicted, w, h))
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench_fusion);
+criterion_main!(benches);
