@@ -7,11 +7,16 @@
 //! whose client has gone, or whose deadline has passed, are dropped before
 //! inference, both when the batch forms and again just before it runs.
 //! `max_queue_size` bounds the requests waiting; past it `submit` fails at once.
+//!
+//! The model thread does nothing but stack and run: a lone frame's tensors are moved
+//! into the batch, not copied, and each request turns its own slice of the shared
+//! output into metric depth on its own task (a blocking one when the frame must be
+//! resampled), so post-processing overlaps the next model execution.
 
-use crate::depth::{DepthBackend, DepthMap, FrameMeta, ModelInput};
+use crate::depth::{self, DepthBackend, DepthError, DepthMap, FrameMeta, ModelInput};
 use crate::error::ServiceError;
 use crate::telemetry;
-use ndarray::Array4;
+use ndarray::{Array4, Axis, Slice};
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -68,11 +73,60 @@ pub struct Inferred {
     pub batch_size: usize,
 }
 
+/// One frame's share of a model execution, before post-processing.
+struct Executed {
+    /// The whole batch's `depth_norm`, `[N,1,H,W]`, shared by the batch's requests.
+    output: Arc<Array4<f32>>,
+    /// This frame's index in the batch.
+    index: usize,
+    /// What post-processing needs (size to resample to, h).
+    meta: FrameMeta,
+    /// From submission to the start of its model execution.
+    queue_time: Duration,
+    /// The model execution's wall time.
+    infer_time: Duration,
+    /// Frames in that execution.
+    batch_size: usize,
+}
+
+impl Executed {
+    /// Metric depth at the frame's own resolution from its slice of the output, through
+    /// the same [`depth::postprocess`] the CLI uses, on a one-frame batch description
+    /// (zero channels: postprocess reads only the size and the frame metadata).
+    fn postprocess(self) -> Result<Inferred, ServiceError> {
+        let (_, _, h, w) = self.output.dim();
+        let one = ModelInput {
+            rgb: Array4::zeros((1, 0, h, w)),
+            plane_prior: Array4::zeros((1, 0, h, w)),
+            frames: vec![self.meta],
+        };
+        let range = Slice::from(self.index..self.index + 1);
+        let mut maps = depth::postprocess(&one, self.output.slice_axis(Axis(0), range))?;
+        let depth = maps.pop().ok_or_else(|| {
+            ServiceError::from(DepthError::InvalidBatch(
+                "postprocess returned no map".into(),
+            ))
+        })?;
+        Ok(Inferred {
+            depth,
+            queue_time: self.queue_time,
+            infer_time: self.infer_time,
+            batch_size: self.batch_size,
+        })
+    }
+
+    /// Whether post-processing resamples (a frame larger or smaller than the model's input).
+    fn resamples(&self) -> bool {
+        let (_, _, h, w) = self.output.dim();
+        (self.meta.width as usize, self.meta.height as usize) != (w, h)
+    }
+}
+
 struct Job {
     frame: PreparedFrame,
     deadline: Instant,
     enqueued: Instant,
-    reply: oneshot::Sender<Result<Inferred, ServiceError>>,
+    reply: oneshot::Sender<Result<Executed, ServiceError>>,
 }
 
 /// State shared by the queue task, the model threads and submitters.
@@ -188,7 +242,13 @@ impl Batcher {
             ));
         }
         match tokio::time::timeout_at(deadline, rx).await {
-            Ok(Ok(result)) => result,
+            Ok(Ok(Ok(executed))) if executed.resamples() => {
+                // Resampling a large frame takes milliseconds: off the async threads.
+                tokio::task::spawn_blocking(move || executed.postprocess())
+                    .await
+                    .map_err(|e| ServiceError::Internal(format!("post-processing failed: {e}")))?
+            }
+            Ok(Ok(result)) => result.and_then(Executed::postprocess),
             Ok(Err(_)) => Err(ServiceError::Internal(
                 "the model thread dropped the request".into(),
             )),
@@ -262,13 +322,13 @@ async fn queue_task(
     }
 }
 
-fn stack(jobs: &[Job]) -> Result<ModelInput, ServiceError> {
+/// Stacks the batch's tensors; a lone frame's buffers are moved, not copied. The
+/// jobs' tensors are consumed either way (only their replies are needed afterwards).
+fn stack(jobs: &mut [Job]) -> Result<ModelInput, ServiceError> {
     let (w, h) = jobs[0].frame.size;
     let n = jobs.len();
     let (hw, w_us, h_us) = ((w * h) as usize, w as usize, h as usize);
-    let mut rgb = Vec::with_capacity(n * 3 * hw);
-    let mut prior = Vec::with_capacity(n * hw);
-    for job in jobs {
+    for job in jobs.iter() {
         if job.frame.size != (w, h)
             || job.frame.rgb.len() != 3 * hw
             || job.frame.plane_prior.len() != hw
@@ -277,9 +337,25 @@ fn stack(jobs: &[Job]) -> Result<ModelInput, ServiceError> {
                 "frames of one batch differ in size".into(),
             ));
         }
-        rgb.extend_from_slice(&job.frame.rgb);
-        prior.extend_from_slice(&job.frame.plane_prior);
     }
+    let (rgb, prior) = if n == 1 {
+        let f = &mut jobs[0].frame;
+        (
+            std::mem::take(&mut f.rgb),
+            std::mem::take(&mut f.plane_prior),
+        )
+    } else {
+        let mut rgb = Vec::with_capacity(n * 3 * hw);
+        let mut prior = Vec::with_capacity(n * hw);
+        for job in jobs.iter_mut() {
+            rgb.extend_from_slice(&job.frame.rgb);
+            prior.extend_from_slice(&job.frame.plane_prior);
+            // Freed here rather than when the reply goes: the batch holds the copy.
+            job.frame.rgb = Vec::new();
+            job.frame.plane_prior = Vec::new();
+        }
+        (rgb, prior)
+    };
     let shape_err = |e: ndarray::ShapeError| ServiceError::Internal(e.to_string());
     Ok(ModelInput {
         rgb: Array4::from_shape_vec((n, 3, h_us, w_us), rgb).map_err(shape_err)?,
@@ -307,8 +383,19 @@ fn model_thread(
         shared.queued.fetch_sub(batch.len(), Ordering::AcqRel);
         telemetry::queue_depth(shared.queued.load(Ordering::Relaxed));
         let start = Instant::now();
-        let result =
-            stack(&batch).and_then(|input| backend.infer(&input).map_err(ServiceError::from));
+        let metas: Vec<FrameMeta> = batch.iter().map(|j| j.frame.meta).collect();
+        let result = stack(&mut batch).and_then(|input| {
+            let (w, h) = input.size();
+            let out = backend.run(&input).map_err(ServiceError::from)?;
+            let expected = [input.len(), 1, h as usize, w as usize];
+            if out.shape() != expected {
+                return Err(ServiceError::from(DepthError::OutputShape {
+                    got: out.shape().to_vec(),
+                    expected: expected.to_vec(),
+                }));
+            }
+            Ok(Arc::new(out))
+        });
         let infer_time = start.elapsed();
         let n = batch.len();
         shared.executions.fetch_add(1, Ordering::Relaxed);
@@ -320,26 +407,21 @@ fn model_thread(
             .batch_time_us
             .store((old * 7 + us) / 8, Ordering::Relaxed);
         match result {
-            Ok(maps) if maps.len() == n => {
+            Ok(output) => {
                 shared.healthy.store(true, Ordering::Relaxed);
-                for (job, depth) in batch.into_iter().zip(maps) {
+                for (index, (job, meta)) in batch.into_iter().zip(metas).enumerate() {
                     let queue_time = start.saturating_duration_since(job.enqueued);
-                    let _ = job.reply.send(Ok(Inferred {
-                        depth,
+                    let _ = job.reply.send(Ok(Executed {
+                        output: Arc::clone(&output),
+                        index,
+                        meta,
                         queue_time,
                         infer_time,
                         batch_size: n,
                     }));
                 }
             }
-            other => {
-                let e = match other {
-                    Err(e) => e,
-                    Ok(maps) => ServiceError::Internal(format!(
-                        "the model returned {} maps for {n} frames",
-                        maps.len()
-                    )),
-                };
+            Err(e) => {
                 tracing::error!(error = %e, batch = n, "model execution failed");
                 shared.healthy.store(false, Ordering::Relaxed);
                 for job in batch {
@@ -412,6 +494,58 @@ mod tests {
             work: Duration::from_millis(work_ms),
         };
         (Batcher::start(config, vec![Box::new(backend)]), executions)
+    }
+
+    /// Answers depth_norm = the frame's own plane prior, so each reply shows whose it is.
+    struct EchoBackend {
+        info: ModelInfo,
+    }
+
+    impl DepthBackend for EchoBackend {
+        fn info(&self) -> &ModelInfo {
+            &self.info
+        }
+        fn run(&mut self, batch: &ModelInput) -> Result<Array4<f32>, DepthError> {
+            Ok(batch.plane_prior.clone())
+        }
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn each_request_gets_its_own_slice_resampled_to_its_size() {
+        let b = Batcher::start(
+            BatchConfig {
+                max_batch_size: 4,
+                max_queue_delay: Duration::from_millis(200),
+                max_queue_size: 8,
+            },
+            vec![Box::new(EchoBackend { info: test_info() })],
+        );
+        let deadline = Instant::now() + Duration::from_secs(10);
+        let tasks: Vec<_> = (0..4)
+            .map(|k| {
+                let b = b.clone();
+                let mut f = frame();
+                f.plane_prior = vec![k as f32 + 1.0; 48];
+                // Odd frames are twice the model's size: their depth is resampled.
+                if k % 2 == 1 {
+                    f.meta.width = 16;
+                    f.meta.height = 12;
+                }
+                tokio::spawn(async move { (k, b.infer(f, deadline).await.unwrap()) })
+            })
+            .collect();
+        for t in tasks {
+            let (k, out) = t.await.unwrap();
+            assert_eq!(out.batch_size, 4, "all four waited for each other");
+            let want = (8 << (k % 2), 6 << (k % 2));
+            assert_eq!((out.depth.width, out.depth.height), want);
+            assert_eq!(out.depth.data.len(), (want.0 * want.1) as usize);
+            let z = 10.0 * (k as f32 + 1.0);
+            assert!(
+                out.depth.data.iter().all(|&d| (d - z).abs() < 1e-4),
+                "frame {k} got another frame's depth"
+            );
+        }
     }
 
     // Real clock: the model runs on its own OS thread, which a paused tokio clock
