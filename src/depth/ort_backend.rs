@@ -20,6 +20,26 @@ pub const META_VERSION: &str = "quaygrasp.version";
 /// See [`META_NAME`]; the value is "WxH", e.g. "320x240".
 pub const META_INPUT_SIZE: &str = "quaygrasp.input_size";
 
+/// Environment variable that sets ONNX Runtime's intra-op spin-waiting: "1" spins
+/// (ONNX Runtime's own default), "0" parks idle pool threads at once. Unset uses
+/// [`DEFAULT_INTRA_OP_SPINNING`]. Spinning threads burn the cores that decoding and
+/// planning need between executions; see loadtest/README.md for the measurements.
+pub const SPINNING_ENV: &str = "QUAYGRASP_ORT_SPINNING";
+
+/// Spin-waiting when [`SPINNING_ENV`] is unset: off, because the model shares its
+/// cores with decoding and planning (on 2 cores the service gained about 7% with it
+/// off; loadtest/README.md). None would leave ONNX Runtime's default (on).
+pub const DEFAULT_INTRA_OP_SPINNING: Option<bool> = Some(false);
+
+/// The spin setting [`SPINNING_ENV`] asks for, else the default.
+pub fn intra_op_spinning() -> Option<bool> {
+    match std::env::var(SPINNING_ENV).ok().as_deref().map(str::trim) {
+        Some("1") | Some("true") | Some("on") => Some(true),
+        Some("0") | Some("false") | Some("off") => Some(false),
+        _ => DEFAULT_INTRA_OP_SPINNING,
+    }
+}
+
 /// How to load and run the model.
 #[derive(Debug, Clone, PartialEq)]
 pub struct OrtConfig {
@@ -72,6 +92,9 @@ fn build_session(
     let mut builder = Session::builder(env)?;
     if let Some(n) = config.intra_threads {
         builder = builder.with_intra_threads(n)?;
+    }
+    if let Some(spin) = intra_op_spinning() {
+        builder = builder.with_intra_op_spinning(spin)?;
     }
     if provider == Provider::Cuda {
         if !ort::ep::CUDA::is_available()? {
