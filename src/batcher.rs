@@ -449,6 +449,7 @@ mod tests {
             name: "test".into(),
             version: "0".into(),
             input_size: (8, 6),
+            structure_prior: false,
             fixed_batch: None,
             requested_provider: Provider::Cpu,
             provider: Provider::Cpu,

@@ -444,6 +444,16 @@ fn reference_fixture_matches_pytorch() {
     assert!(!entries.is_empty());
     let mut images = Vec::new();
     let mut cameras = Vec::new();
+    // Hold frames carry their workspace: a structure-prior model sees the empty hold.
+    let structures: Vec<Option<depth::StructurePrior>> = entries
+        .iter()
+        .map(|e| {
+            serde_json::from_value::<Option<quaygrasp::grasp::Workspace>>(e["workspace"].clone())
+                .unwrap()
+                .filter(|_| backend.info().structure_prior)
+                .map(|w| depth::StructurePrior::new(&w))
+        })
+        .collect();
     for e in entries {
         let file = fixture.join(e["file"].as_str().unwrap());
         images.push(
@@ -459,7 +469,14 @@ fn reference_fixture_matches_pytorch() {
     let frames: Vec<_> = images
         .iter()
         .zip(&cameras)
-        .map(|(img, (cam, plane_z))| Frame::new(img, cam, *plane_z).unwrap())
+        .zip(&structures)
+        .map(|((img, (cam, plane_z)), structure)| {
+            let frame = Frame::new(img, cam, *plane_z).unwrap();
+            match structure {
+                Some(s) => frame.with_structure(s),
+                None => frame,
+            }
+        })
         .collect();
     // All frames as one batch: batching must not change any frame's result.
     let batch = preprocess(&frames, size).unwrap();

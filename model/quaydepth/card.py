@@ -33,7 +33,8 @@ def write_card(m: dict, path: str) -> None:
     w = L.append
     w("# QuayDepth — model card\n")
     w(f"`model/quaydepth.onnx` ({mod['bytes'] / 1e6:.2f} MB, ONNX opset {mod['opset']}, exporter {mod['exporter']}, "
-      f"single file, dynamic batch). Plane-normalised monocular depth for quaygrasp's crane cameras, "
+      f"single file, dynamic batch). Monocular depth for quaygrasp's crane cameras, normalised by the camera's height "
+      f"above the reference plane and conditioned on a geometric prior (the empty hold when the workspace is known), "
       f"trained from scratch on the quaygrasp simulator. Exported arm: **{win}** "
       f"({'CNN + cGAN refinement' if win == 'cgan' else 'CNN only, L1 refinement'}), chosen on the validation split. "
       f"All numbers below are produced by `model/train_all.sh` and copied from `model/metrics.json`.\n")
@@ -41,7 +42,8 @@ def write_card(m: dict, path: str) -> None:
     w("## Input / output convention (the Rust service implements the same)\n")
     w("| tensor | shape | meaning |\n|---|---|---|")
     w("| `rgb` (input) | float32 [N,3,240,320] | uint8 / 255, RGB order, NCHW. Mean/std normalisation happens inside the network. |")
-    w("| `plane_prior` (input) | float32 [N,1,240,320] | " + m["convention"]["quaygrasp.plane_prior"] + " |")
+    w("| `plane_prior` (input) | float32 [N,1,240,320] | the prior. " + m["convention"].get("quaygrasp.prior", "") +
+      " Plane prior: " + m["convention"]["quaygrasp.plane_prior"] + " |")
     w("| `depth_norm` (output) | float32 [N,1,240,320] | Z / h: Z = metric depth along the optical axis, "
       "h = camera height above the reference plane = t.z − plane_z. Metric depth = depth_norm · h. |\n")
     w("Reference plane: `structure.floor_z` of scene.json for scenario `hold` (the tank top), `table_z` for `bench`. "
@@ -56,6 +58,13 @@ def write_card(m: dict, path: str) -> None:
     w("")
 
     w("### Where the convention is wrong, and how the service should recover scale\n")
+    w("* **No workspace in the request** (the hold's box, hatch and coaming unknown): the service feeds the plane "
+      "prior, which the model saw on 20 % of its hold training crops; accuracy then drops to the \"without workspace\" "
+      "row of the results. A crane system knows its holds (ship drawings, a hatch survey), so production requests "
+      "should carry the workspace.")
+    w("* **Hopper side tanks** are not part of the workspace, so the prior treats the sloped side tanks as floor and "
+      "the network learns the slopes from the image; a wrong workspace (hold box or coaming height off) shifts the "
+      "prior and the prediction with it.")
     w("* **No visible reference plane** (hold floor completely buried under bulk cargo or coils; a bench camera that "
       "sees only objects): the network still outputs Z/h relative to a plane it cannot see; the *shape* is usually "
       "right but the absolute scale is only as good as the learnt size priors of the cargo.")
@@ -132,9 +141,9 @@ def write_card(m: dict, path: str) -> None:
         w(f"  Budget {p2.get('minutes_budget_per_arm')} min per arm, "
           f"{'run concurrently, 1 thread each' if p2.get('parallel') else 'run one after the other'}; "
           f"step counts from the measured step times: l1 {arms['l1']['steps']} steps ({arms['l1']['wall_s'] / 60:.1f} min), "
-          f"cgan {arms['cgan']['steps']} steps ({arms['cgan']['wall_s'] / 60:.1f} min). The step times were measured "
-          "while a build was loading the machine; it eased during stage 2, so both arms finished early — but within "
-          "a few seconds of each other, so the budgets stayed equal.")
+          f"cgan {arms['cgan']['steps']} steps ({arms['cgan']['wall_s'] / 60:.1f} min). Builds ran alongside, so the "
+          "arms' wall times differ from the budget; they stayed within a few percent of each other, so the "
+          "comparison is at equal time.")
     w("\n**torch.set_num_threads, measured** at the start of the run (" + th["what"] + ", on this 2-core machine):\n")
     c = th["crops_per_s"]
     w("| configuration | step s | crops/s |\n|---|---|---|")
@@ -170,6 +179,9 @@ def write_card(m: dict, path: str) -> None:
         w(_row(f"{s} / all ({te[s]['frames']} frames)", te[s]["all"]))
         if "sensor_holes_pooled" in te[s]:
             w(_row(f"{s} / sensor holes ({te[s]['sensor_hole_fraction'] * 100:.1f} % of px)", te[s]["sensor_holes_pooled"]))
+    nw = m.get("test_exported_onnx_without_workspace", {}).get("hold")
+    if nw:
+        w(_row(f"hold / all, without workspace (plane prior, {nw['frames']} frames)", nw["all"]))
     tm = m["target_met"]
     hold = te["hold"]["all"]
     w(f"\nAcceptance target (hold): AbsRel ≤ {m['target']['hold_abs_rel_max']} → {hold['abs_rel']:.4f} "
@@ -190,17 +202,19 @@ def write_card(m: dict, path: str) -> None:
     w("Context on the same test frames:\n")
     w(_head("baseline"))
     for s in ("hold", "bench"):
-        w(_row(f"{s}: plane prior only (depth_norm = prior)", m["baselines_test"]["plane_prior_only"][s]["all"]))
+        if "prior_only" in m["baselines_test"]:
+            w(_row(f"{s}: the prior only (depth_norm = prior)", m["baselines_test"]["prior_only"][s]["all"]))
+        w(_row(f"{s}: plane prior only (depth_norm = plane prior)", m["baselines_test"]["plane_prior_only"][s]["all"]))
         w(_row(f"{s}: simulated sensor where it has a value", m["baselines_test"]["simulated_sensor_where_valid"][s]["all"]))
     w("")
     for s in ("hold", "bench"):
         mine = te[s]["all"]["abs_rel"]
-        base = m["baselines_test"]["plane_prior_only"][s]["all"]["abs_rel"]
+        base = m["baselines_test"].get("prior_only", m["baselines_test"]["plane_prior_only"])[s]["all"]["abs_rel"]
         if mine < base:
-            w(f"* **{s}**: the model beats the plane-only baseline (AbsRel {mine:.4f} vs {base:.4f}, "
+            w(f"* **{s}**: the model beats the prior-only baseline (AbsRel {mine:.4f} vs {base:.4f}, "
               f"{(1 - mine / base) * 100:.0f} % lower).")
         else:
-            w(f"* **{s}: the model is worse than the trivial plane-only baseline** (AbsRel {mine:.4f} vs {base:.4f}). "
+            w(f"* **{s}: the model is worse than the trivial prior-only baseline** (AbsRel {mine:.4f} vs {base:.4f}). "
               "In the bench scenario almost every pixel is the table, i.e. exactly the reference plane, and the "
               "objects are a few centimetres tall at about 1 m, so the plane alone is already within 0.2 %; the "
               "network's residual noise on the table and a few failed frames (large objects close to the camera, "
@@ -265,29 +279,21 @@ def write_card(m: dict, path: str) -> None:
     w("* Trained and tested only on the simulator's two scenarios; no real images. Expect a domain gap (textures, "
       "lighting, dust, rain, motion blur, lens distortion — the model assumes an undistorted pinhole image).")
     w("* 320×240 only in service; other resolutions need rescaled intrinsics and side lengths that are multiples of 16.")
-    if "error_breakdown_test" in m:
-        bh = m["error_breakdown_test"]["hold"]
-        near = [x for x in bh if x["gt_over_prior"][1] <= 0.7]
-        share = sum(x["pixel_share"] for x in near) * 100
-        contr = sum(x["abs_rel_contribution"] for x in near)
-        w(f"* **Hold: structures high above the floor are the main failure.** Pixels with gt/prior < 0.7 (deck, "
-          f"hatch coaming, upper hopper walls, tall stacks: {share:.0f} % of the hold test pixels) contribute {contr:.3f} "
-          f"of the {te['hold']['all']['abs_rel']:.3f} AbsRel; the network often puts them too far away, towards the "
-          "floor. Their Z/h = 1 − z/h depends on the ratio of the deck height to the camera height, which a "
-          "monocular network can only infer from perspective cues; the per-frame camera height and hatch height "
-          "vary widely in the simulator. The floor itself (gt/prior ≥ 0.99, "
-          f"{bh[-1]['pixel_share'] * 100:.0f} % of pixels) is within {bh[-1]['mean_rel_error'] * 100:.1f} % on average. "
-          "Where the hatch geometry is known (ship data), the service should override or rescale the deck/coaming "
-          "region.")
+    w("* **Hold: bulk heaps are the main failure.** With the structure prior the hold's deck, coaming and walls are "
+      "given, and what remains is the cargo's height above the tank top. Heaps rise metres above it with few "
+      "size cues (a uniform material at its angle of repose), and most pixels outside δ1 (ratio > 1.25) are heap "
+      "pixels; unit loads and structure are rarely that far off. Sensor-hole pixels (dark, grazing or far "
+      "surfaces) are harder than average for the same reasons.")
     w("* Monocular height above the reference plane is learnt from appearance (object sizes, shading, occlusion); "
       "unusual cargo (sizes or stack heights outside the simulator's ranges) will be mis-scaled. Bulk heaps that "
       "hide the tank top completely are the \"no visible plane\" case above; see `model/samples.png`.")
     w("* Bench: worse than the plane alone (see Results); some frames with large objects close to the camera "
       "fail visibly. A faint 2×2 checkerboard from the pixel-shuffle head is visible in flat regions.")
-    w(f"* Acceptance target missed on hold (AbsRel {te['hold']['all']['abs_rel']:.4f} vs ≤ 0.06, δ1 "
-      f"{te['hold']['all']['delta1']:.4f} vs ≥ 0.96). What would most likely help, in order: a longer schedule "
-      "(training loss was still falling; this run had about 33 min of contended CPU), full-frame training with "
-      "larger batches (context decides the deck/floor question), and an AbsRel-shaped loss for the near structures.")
+    if not (tm["hold_abs_rel"] and tm["hold_delta1"]):
+        w(f"* Acceptance target on hold: AbsRel {te['hold']['all']['abs_rel']:.4f} (≤ 0.06: "
+          f"{'met' if tm['hold_abs_rel'] else 'missed'}), δ1 {te['hold']['all']['delta1']:.4f} (≥ 0.96: "
+          f"{'met' if tm['hold_delta1'] else 'missed'}). What would most likely help: a longer schedule (the training "
+          "loss was still falling), more bulk frames or a heap-weighted loss, and the hopper geometry in the prior.")
     w("* The scale is exactly as good as h (extrinsics) and the reference plane (see the convention section); "
       "the output must not be trusted as metric when the plane is not the one the convention assumes.")
     w("* Training is seeded (data, crops, initialisation) but PyTorch's multi-threaded CPU kernels are not bit-exact "

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import os
+import subprocess
 from multiprocessing import Pool
 
 import numpy as np
@@ -34,11 +35,18 @@ def _load(args):
     return load_frame(*args)
 
 
-ARRAYS = ("rgb", "depth", "prior", "h", "sensor")
+ARRAYS = ("rgb", "depth", "prior", "plane_prior", "h", "sensor")
+# Share of hold crops trained with the plane prior instead of the structure prior: requests
+# without a workspace get the plane prior, and the model must still do its best on them.
+PLANE_PRIOR_MIX = 0.2
 
 
-def build_cache(src_root: str, cache_dir: str, sensor: bool = False, procs: int = 2, log=print) -> None:
-    """Decodes every frame of a simulator output directory once into .npy files."""
+def build_cache(src_root: str, cache_dir: str, sensor: bool = False, procs: int = 2, log=print,
+                sim: str = "target/release/quaygrasp") -> None:
+    """Decodes every frame of a simulator output directory once into .npy files.
+
+    prior.npy is the model's prior as the service computes it (`quaygrasp prior`: the empty hold
+    traced from the scene's workspace, or the table plane); plane_prior.npy the plane alone."""
     dirs = frame_dirs(src_root)
     if not dirs:
         raise FileNotFoundError(f"no frames in {src_root}")
@@ -62,6 +70,12 @@ def build_cache(src_root: str, cache_dir: str, sensor: bool = False, procs: int 
     for a in (rgb, depth, prior, sens):
         if a is not None:
             a.flush()
+    os.replace(os.path.join(cache_dir, "prior.npy"), os.path.join(cache_dir, "plane_prior.npy"))
+    subprocess.run(sim.split() + ["prior", "--frames", src_root, "--out", os.path.join(cache_dir, "prior.npy")],
+                   check=True)
+    structure = np.load(os.path.join(cache_dir, "prior.npy"), mmap_mode="r")
+    if structure.shape != (n, H, W):
+        raise ValueError(f"quaygrasp prior wrote {structure.shape}, expected {(n, H, W)}")
     np.save(os.path.join(cache_dir, "h.npy"), hs)
     json.dump({"source": src_root, "count": n, "frames": meta}, open(os.path.join(cache_dir, "meta.json"), "w"))
     log(f"cached {n} frames from {src_root} -> {cache_dir}")
@@ -76,6 +90,8 @@ class Split:
         self.rgb = np.load(os.path.join(cache_dir, "rgb.npy"), mmap_mode="r")
         self.depth = np.load(os.path.join(cache_dir, "depth.npy"), mmap_mode="r")
         self.prior = np.load(os.path.join(cache_dir, "prior.npy"), mmap_mode="r")
+        self.plane_prior = np.load(os.path.join(cache_dir, "plane_prior.npy"), mmap_mode="r")
+        self.scenario = os.path.basename(cache_dir.rstrip("/")).split("_")[-1]
         self.h = np.load(os.path.join(cache_dir, "h.npy"))
         sp = os.path.join(cache_dir, "sensor.npy")
         self.sensor = np.load(sp, mmap_mode="r") if os.path.exists(sp) else None
@@ -86,6 +102,7 @@ class Split:
     def load_ram(self):
         """Pulls the arrays into RAM (faster random crops than page-cache hits)."""
         self.rgb, self.depth, self.prior = np.array(self.rgb), np.array(self.depth), np.array(self.prior)
+        self.plane_prior = np.array(self.plane_prior)
         if self.sensor is not None:
             self.sensor = np.array(self.sensor)
         return self
@@ -126,7 +143,8 @@ def sample_batch(data: Concat, rng: np.random.Generator, batch: int, crop_hw=(14
         x0 = int(rng.integers(0, W - cw + 1))
         sl = (i, slice(y0, y0 + ch), slice(x0, x0 + cw))
         im = s.rgb[sl].astype(np.float32) * (1.0 / 255.0)
-        p = s.prior[sl]
+        plane = augment and s.scenario == "hold" and rng.random() < PLANE_PRIOR_MIX
+        p = (s.plane_prior if plane else s.prior)[sl]
         d = s.depth[sl].astype(np.float32) * np.float32(0.001 / s.h[i])
         if augment:
             if rng.random() < 0.5:

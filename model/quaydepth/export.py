@@ -9,10 +9,10 @@ import numpy as np
 import onnx
 import torch
 
-from .geometry import PLANE_PRIOR_FORMULA
+from .geometry import PLANE_PRIOR_FORMULA, STRUCTURE_PRIOR
 
 OPSET = 18
-VERSION = "1.0.0"
+VERSION = "2.0.0"
 
 
 class _Wrapper(torch.nn.Module):
@@ -34,6 +34,7 @@ def metadata(extra: dict | None = None) -> dict:
         "quaygrasp.output": "depth_norm = Z / h, h = camera height above the reference plane "
                             "(float32 [N,1,240,320]; Z = metric depth along the optical axis; metric depth = depth_norm * h)",
         "quaygrasp.plane_prior": PLANE_PRIOR_FORMULA,
+        "quaygrasp.prior": STRUCTURE_PRIOR,
         "quaygrasp.reference_plane": "hold: scene structure.floor_z (tank top); bench: table_z; h = t.z - plane_z",
     }
     if extra:

@@ -9,7 +9,7 @@ import numpy as np
 import torch
 from PIL import Image
 
-from .geometry import PLANE_PRIOR_FORMULA, plane_prior
+from .geometry import PLANE_PRIOR_FORMULA, STRUCTURE_PRIOR, plane_prior
 
 STRIDE = 17        # every 17th pixel of the flattened H*W array (coprime with W=320: all columns covered)
 PRIOR_STRIDE = 97  # a sparser check of the service's own plane-prior computation
@@ -39,8 +39,14 @@ def write_fixture(model, ort_sess, splits, out_dir, onnx_path, per_scenario=5, l
             Image.open(src).convert("RGB").save(os.path.join(out_dir, name), optimize=True, compress_level=9)
             rgb = np.asarray(Image.open(os.path.join(out_dir, name)).convert("RGB"))
             assert np.array_equal(rgb, sp.rgb[i]), "PNG copy differs from cached frame"
-            prior = plane_prior(meta["camera"])
-            assert np.array_equal(prior, sp.prior[i])
+            prior = np.asarray(sp.prior[i])
+            if scen == "bench":
+                assert np.array_equal(prior, plane_prior(meta["camera"]))
+            structure = json.load(open(os.path.join(meta["dir"], "scene.json"))).get("structure")
+            workspace = None if structure is None else {
+                "hold_min": structure["hold"]["min"], "hold_max": structure["hold"]["max"],
+                "hatch_min": structure["hatch"]["min"], "hatch_max": structure["hatch"]["max"],
+                "hatch_z": structure["hatch"]["z"]}
             x = (rgb.astype(np.float32) / np.float32(255.0)).transpose(2, 0, 1)[None].copy()
             p = prior[None, None].copy()
             with torch.no_grad():
@@ -52,7 +58,7 @@ def write_fixture(model, ort_sess, splits, out_dir, onnx_path, per_scenario=5, l
             pflat = prior.reshape(-1)
             frames.append({
                 "file": name, "scenario": scen, "source": meta["dir"],
-                "camera": meta["camera"], "plane_z": meta["plane_z"], "h": meta["h"],
+                "camera": meta["camera"], "plane_z": meta["plane_z"], "h": meta["h"], "workspace": workspace,
                 "depth_norm": [[int(j), f32(flat[j])] for j in range(0, flat.size, STRIDE)],
                 "plane_prior": [[int(j), f32(pflat[j])] for j in range(0, pflat.size, PRIOR_STRIDE)],
                 "depth_norm_stats": {"min": f32(flat.min()), "max": f32(flat.max()), "mean": float(flat.mean())},
@@ -67,7 +73,7 @@ def write_fixture(model, ort_sess, splits, out_dir, onnx_path, per_scenario=5, l
         "model": "model/quaydepth.onnx", "model_sha256": sha,
         "input_size": [320, 240], "layout": "index = v * 320 + u",
         "inputs": {"rgb": "float32 [1,3,240,320] = png uint8 / 255, RGB, NCHW",
-                   "plane_prior": PLANE_PRIOR_FORMULA},
+                   "plane_prior": PLANE_PRIOR_FORMULA + " " + STRUCTURE_PRIOR},
         "output": "depth_norm = Z / h (metric depth = depth_norm * h, h = camera t.z - plane_z)",
         "stride": STRIDE, "plane_prior_stride": PRIOR_STRIDE, "tolerance": 1e-4,
         "max_abs_diff": worst,

@@ -13,6 +13,16 @@ PLANE_PRIOR_FORMULA = (
     "plane z = plane_z seen through the pixel, clamped to at most 4."
 )
 
+# The ONNX metadata value the service keys on: with it, a request that carries a workspace gets the
+# structure prior; without it (older models), the plane prior.
+STRUCTURE_PRIOR = (
+    "structure: the `plane_prior` input is the empty hold when the workspace is known: Z/h of the first hit "
+    "of each pixel's ray on the tank top, walls, deck and coaming built from the workspace (hold box, hatch "
+    "opening, coaming top; no hopper slopes), by the simulator's ray caster (`quaygrasp prior`, "
+    "src/depth/prior.rs), clamped at 4, the plane prior where the ray hits nothing; without a workspace, and on "
+    "the bench, it is the plane prior. Trained with the plane prior on 20% of hold crops."
+)
+
 
 def plane_z(scene: dict) -> float:
     """Reference plane height: structure.floor_z for 'hold' (the tank top), table_z for 'bench'."""

@@ -67,7 +67,7 @@ def cache(a, timings):
             if os.path.exists(ok) and open(ok).read() == stamp:
                 continue
             shutil.rmtree(dst, ignore_errors=True)
-            build_cache(src, dst, sensor=sensor, log=log)
+            build_cache(src, dst, sensor=sensor, log=log, sim=a.sim)
             with open(ok, "w") as fh:
                 fh.write(stamp)
     timings["decode_cache_s"] = time.time() - t0

@@ -1,6 +1,7 @@
 """Evaluation of every arm, export of the winner, latency, figure, fixture, metrics.json, MODEL_CARD.md."""
 from __future__ import annotations
 
+import copy
 import datetime
 import json
 import os
@@ -53,7 +54,11 @@ def finish(a, th, plan, timings, s1_path, arm_paths, log, t_start):
         log(f"test {name}: " + ", ".join(
             f"{s} AbsRel {test_res[name][s]['all']['abs_rel']:.4f} d1 {test_res[name][s]['all']['delta1']:.4f}"
             for s in SCEN))
+    # the hold without a workspace: the service then feeds the plane prior
+    hold_plane = copy.copy(test["hold"])
+    hold_plane.prior = hold_plane.plane_prior
     baseline = {s: evaluate(plane_predictor(), test[s]) for s in SCEN}
+    baseline_plane = {"hold": evaluate(plane_predictor(), hold_plane), "bench": baseline["bench"]}
     sensor = {s: evaluate_sensor(test[s]) for s in SCEN}
     timings["eval_torch_s"] = time.time() - t0
 
@@ -78,6 +83,7 @@ def finish(a, th, plan, timings, s1_path, arm_paths, log, t_start):
         parity = max(parity, float(np.abs(tp - op).max()))
     log(f"max |torch - ort| over 32 test frames: {parity:.3g}")
     onnx_test = {s: evaluate(ort_predictor(sess), test[s]) for s in SCEN}
+    onnx_no_workspace = {"hold": evaluate(ort_predictor(sess), hold_plane)}
     breakdown = {s: ratio_breakdown(ort_predictor(sess), test[s]) for s in SCEN}
     lat = {"ort_1_thread": ex.ort_latency(onnx_path, 1, runs=100),
            "ort_2_threads": ex.ort_latency(onnx_path, 2, runs=50),
@@ -124,6 +130,7 @@ def finish(a, th, plan, timings, s1_path, arm_paths, log, t_start):
         "target_met": {"hold_abs_rel": hold["abs_rel"] <= TARGET["hold_abs_rel_max"],
                        "hold_delta1": hold["delta1"] >= TARGET["hold_delta1_min"]},
         "test_exported_onnx": onnx_test,
+        "test_exported_onnx_without_workspace": onnx_no_workspace,
         "error_breakdown_test": breakdown,
         "ablation": {
             "selection": "lowest mean validation AbsRel over hold+bench (val seed 2000); ties -> l1",
@@ -132,7 +139,8 @@ def finish(a, th, plan, timings, s1_path, arm_paths, log, t_start):
             "arms": {n: {k: models[n][1].get(k) for k in ("steps", "wall_s", "threads", "world", "batch", "crop")}
                      for n in ("stage1", "l1", "cgan")},
         },
-        "baselines_test": {"plane_prior_only": baseline, "simulated_sensor_where_valid": sensor},
+        "baselines_test": {"prior_only": baseline, "plane_prior_only": baseline_plane,
+                           "simulated_sensor_where_valid": sensor},
         "latency": lat,
         "parity": {"max_abs_diff_torch_vs_ort_32_test_frames": parity, "fixture_max_abs_diff": fx["max_abs_diff"]},
         "threads": th, "plan": plan, "timings": timings,

@@ -8,7 +8,9 @@ use clap::Args;
 use serde_json::Value;
 
 use crate::camera::CameraModel;
-use crate::depth::{self, DepthBackend, Frame, OrtBackend, OrtConfig, Provider};
+use crate::depth::{self, DepthBackend, Frame, OrtBackend, OrtConfig, Provider, StructurePrior};
+use crate::grasp::Workspace;
+use crate::sim::scene::HoldStructure;
 
 #[derive(Args, Debug)]
 pub struct DepthArgs {
@@ -48,7 +50,7 @@ pub fn run(args: DepthArgs) -> Result<()> {
         .decode()
         .with_context(|| format!("cannot decode --rgb {}", args.rgb.display()))?
         .to_rgb8();
-    let (camera, scene_plane_z) = load_camera(&args.camera, rgb.dimensions())?;
+    let (camera, scene_plane_z, workspace) = load_camera(&args.camera, rgb.dimensions())?;
     let plane_z = args.plane_z.or(scene_plane_z).unwrap_or(0.0);
     if (camera.width, camera.height) != rgb.dimensions() {
         bail!(
@@ -67,7 +69,7 @@ pub fn run(args: DepthArgs) -> Result<()> {
             "the camera (z {camera_z}) must be above the reference plane (z {plane_z}, from --plane-z or the scene's floor/table): depth is scaled by the height between them"
         );
     }
-    let frame = Frame::new(&rgb, &camera, plane_z)?;
+    let mut frame = Frame::new(&rgb, &camera, plane_z)?;
 
     let config = OrtConfig {
         model_path: args.model.clone(),
@@ -77,6 +79,14 @@ pub fn run(args: DepthArgs) -> Result<()> {
     };
     let mut backend = OrtBackend::new(&config)?;
     let info = backend.info();
+    // A scene.json's hold, for a model trained with the structure prior (an explicit
+    // --plane-z asks for the plane prior).
+    let structure = workspace
+        .filter(|_| info.structure_prior && args.plane_z.is_none())
+        .map(|w| StructurePrior::new(&w));
+    if let Some(s) = &structure {
+        frame = frame.with_structure(s);
+    }
     // A CUDA fallback is a warning: the run succeeds, but not where it was asked to.
     let level = if info.provider_note.is_some() {
         "warning"
@@ -94,11 +104,18 @@ pub fn run(args: DepthArgs) -> Result<()> {
 /// Reads `--camera`: a scene.json (camera under `camera`, plane height from
 /// `structure.floor_z`, or `table_z` for a bench) or a bare camera object. A bare camera may omit
 /// width and height (plan requests do); they are then the RGB's.
-fn load_camera(path: &Path, rgb_size: (u32, u32)) -> Result<(CameraModel, Option<f64>)> {
+fn load_camera(
+    path: &Path,
+    rgb_size: (u32, u32),
+) -> Result<(CameraModel, Option<f64>, Option<Workspace>)> {
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("cannot read --camera {}", path.display()))?;
     let value: Value = serde_json::from_str(&text)
         .with_context(|| format!("--camera {} is not valid JSON", path.display()))?;
+    let workspace = value
+        .get("structure")
+        .and_then(|s| serde_json::from_value::<HoldStructure>(s.clone()).ok())
+        .map(|s| Workspace::from(&s));
     let (mut camera, plane_z) = match value.get("camera") {
         Some(camera) => {
             let plane_z =
@@ -117,7 +134,7 @@ fn load_camera(path: &Path, rgb_size: (u32, u32)) -> Result<(CameraModel, Option
     fields.entry("height").or_insert(rgb_size.1.into());
     let camera: CameraModel = serde_json::from_value(camera)
         .with_context(|| format!("--camera {}: invalid camera", path.display()))?;
-    Ok((camera, plane_z))
+    Ok((camera, plane_z, workspace))
 }
 
 /// The reference plane of a scene.json: the hold's floor (tank top) or the bench's
@@ -158,15 +175,15 @@ mod tests {
         let scene = format!(
             r#"{{"scenario": "hold", "camera": {CAMERA}, "structure": {{"floor_z": 0.5}}}}"#
         );
-        let (cam, plane) = load_camera(&write(&dir, "scene.json", &scene), (320, 240)).unwrap();
+        let (cam, plane, _) = load_camera(&write(&dir, "scene.json", &scene), (320, 240)).unwrap();
         assert_eq!((cam.width, cam.fx), (320, 260.0));
         assert_eq!(plane, Some(0.5));
         let bench = format!(r#"{{"scenario": "bench", "camera": {CAMERA}, "table_z": 0.75}}"#);
-        let (_, plane) = load_camera(&write(&dir, "bench.json", &bench), (320, 240)).unwrap();
+        let (_, plane, _) = load_camera(&write(&dir, "bench.json", &bench), (320, 240)).unwrap();
         assert_eq!(plane, Some(0.75));
         let table =
             format!(r#"{{"scenario": "bench", "camera": {CAMERA}, "table": {{"z": 0.7}}}}"#);
-        let (_, plane) = load_camera(&write(&dir, "table.json", &table), (320, 240)).unwrap();
+        let (_, plane, _) = load_camera(&write(&dir, "table.json", &table), (320, 240)).unwrap();
         assert_eq!(plane, Some(0.7));
         let neither = format!(r#"{{"camera": {CAMERA}}}"#);
         let err = load_camera(&write(&dir, "n.json", &neither), (320, 240)).unwrap_err();
@@ -176,11 +193,11 @@ mod tests {
     #[test]
     fn bare_camera_may_omit_its_size() {
         let dir = tempfile::tempdir().unwrap();
-        let (cam, plane) = load_camera(&write(&dir, "cam.json", CAMERA), (1, 1)).unwrap();
+        let (cam, plane, _) = load_camera(&write(&dir, "cam.json", CAMERA), (1, 1)).unwrap();
         assert_eq!((cam.width, cam.height, plane), (320, 240, None));
         let bare = r#"{"fx": 260, "fy": 260, "cx": 159.5, "cy": 119.5,
             "camera_to_world": {"rotation": [[1,0,0],[0,-1,0],[0,0,-1]], "translation": [0, 0, 18]}}"#;
-        let (cam, _) = load_camera(&write(&dir, "bare.json", bare), (640, 480)).unwrap();
+        let (cam, _, _) = load_camera(&write(&dir, "bare.json", bare), (640, 480)).unwrap();
         assert_eq!((cam.width, cam.height), (640, 480));
     }
 

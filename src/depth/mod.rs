@@ -19,6 +19,7 @@
 pub mod fusion;
 pub mod ort_backend;
 pub mod preprocess;
+pub mod prior;
 pub mod runtime;
 
 use std::path::{Path, PathBuf};
@@ -28,6 +29,7 @@ use serde::Serialize;
 
 pub use ort_backend::{OrtBackend, OrtConfig};
 pub use preprocess::{postprocess, preprocess, Frame, FrameMeta, ModelInput};
+pub use prior::StructurePrior;
 
 /// Name of the model's RGB input.
 pub const RGB_INPUT: &str = "rgb";
@@ -177,6 +179,9 @@ pub struct ModelInfo {
     pub version: String,
     /// Model resolution (width, height) frames are resampled to.
     pub input_size: (u32, u32),
+    /// The model was trained with the structure prior (metadata `quaygrasp.prior`
+    /// starts with "structure"), so a request's workspace sharpens its input.
+    pub structure_prior: bool,
     /// The graph's fixed batch size, if it has one; None means any batch size.
     pub fixed_batch: Option<usize>,
     /// The provider that was asked for.
@@ -339,6 +344,7 @@ mod tests {
             name: "quaydepth".into(),
             version: "1".into(),
             input_size: (320, 240),
+            structure_prior: false,
             fixed_batch: None,
             requested_provider: Provider::Cuda,
             provider: Provider::Cpu,

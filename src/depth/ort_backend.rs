@@ -19,6 +19,8 @@ pub const META_NAME: &str = "quaygrasp.name";
 pub const META_VERSION: &str = "quaygrasp.version";
 /// See [`META_NAME`]; the value is "WxH", e.g. "320x240".
 pub const META_INPUT_SIZE: &str = "quaygrasp.input_size";
+/// Metadata key saying which prior the model was trained with.
+pub const META_PRIOR: &str = "quaygrasp.prior";
 
 /// Environment variable that sets ONNX Runtime's intra-op spin-waiting: "1" spins
 /// (ONNX Runtime's own default), "0" parks idle pool threads at once. Unset uses
@@ -340,10 +342,14 @@ fn inspect(
     let version = metadata
         .custom(META_VERSION)
         .unwrap_or_else(|| "unknown".into());
+    let structure_prior = metadata
+        .custom(META_PRIOR)
+        .is_some_and(|p| p.starts_with("structure"));
     Ok(ModelInfo {
         name,
         version,
         input_size,
+        structure_prior,
         fixed_batch,
         requested_provider: requested,
         provider,

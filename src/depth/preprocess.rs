@@ -16,12 +16,15 @@
 use image::{imageops, RgbImage};
 use ndarray::{Array4, ArrayView4};
 
+use super::prior::StructurePrior;
 use super::{DepthError, DepthMap};
 use crate::camera::{CameraModel, Intrinsics, RigidTransform};
 
 /// The prior's clamp on the ray's world-z component: rays flatter than this (about
 /// 14° below the horizon for a unit-z ray) are treated as meeting the plane at Z = 4h.
 pub const PRIOR_DZ_MAX: f64 = -0.25;
+/// The largest prior value, −1 / PRIOR_DZ_MAX: rays near the horizon see nothing closer.
+pub const PRIOR_MAX: f64 = 4.0;
 
 /// Tolerance on `camera_to_world` being a rotation: JSON written with a few decimals
 /// is fine, a scaled or sheared matrix is not.
@@ -38,6 +41,9 @@ pub struct Frame<'a> {
     pub camera_to_world: RigidTransform,
     /// World z of the reference plane (hold floor / tank top, or bench table top).
     pub plane_z: f64,
+    /// The empty hold, when the request describes it and the model takes a structure
+    /// prior; otherwise the prior is the reference plane alone.
+    pub structure: Option<&'a StructurePrior>,
 }
 
 impl<'a> Frame<'a> {
@@ -60,7 +66,16 @@ impl<'a> Frame<'a> {
             intrinsics: camera.intrinsics(),
             camera_to_world: camera.camera_to_world,
             plane_z,
+            structure: None,
         })
+    }
+
+    /// The same frame with the structure prior of a known hold; its tank top becomes
+    /// the reference plane.
+    pub fn with_structure(mut self, structure: &'a StructurePrior) -> Self {
+        self.plane_z = structure.floor_z();
+        self.structure = Some(structure);
+        self
     }
 
     /// The camera's height above the reference plane, h > 0.
@@ -188,12 +203,11 @@ pub fn preprocess(frames: &[Frame<'_>], input_size: (u32, u32)) -> Result<ModelI
             };
             fill_rgb_nchw(img, &mut rgb_data[n * 3 * plane..(n + 1) * 3 * plane]);
             let k = frame.intrinsics.rescaled(own, input_size);
-            fill_plane_prior(
-                &k,
-                &frame.camera_to_world,
-                input_size,
-                &mut prior_data[n * plane..(n + 1) * plane],
-            );
+            let out = &mut prior_data[n * plane..(n + 1) * plane];
+            match frame.structure {
+                Some(structure) => structure.fill(&k, &frame.camera_to_world, input_size, out),
+                None => fill_plane_prior(&k, &frame.camera_to_world, input_size, out),
+            }
             metas.push(FrameMeta {
                 width: own.0,
                 height: own.1,

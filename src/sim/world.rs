@@ -4,7 +4,7 @@
 
 use super::geometry::{Placed, Ray, Solid, V3};
 use super::heap::HeapField;
-use super::scene::{Material, Scene, SceneObject, Shape};
+use super::scene::{HoldStructure, Material, Scene, SceneObject, Shape};
 use crate::rng::{hash2, hash_unit};
 use nalgebra::{Matrix3, Point3};
 
@@ -301,172 +301,183 @@ fn aabb_box(lo: V3, hi: V3) -> Placed {
     )
 }
 
+/// The fixed structure (hold, deck, coaming, or the bench table) as parts, without cargo.
+/// The depth model's structure prior traces exactly these, so training and serving agree.
+pub fn structure_parts(
+    structure_of_hold: Option<&HoldStructure>,
+    table_z: Option<f64>,
+    key: u64,
+) -> Vec<Part> {
+    let mut parts = Vec::new();
+    let mut structure = |placed: Placed, material: Material, salt: u64, casts_shadow: bool| {
+        parts.push(Part {
+            placed,
+            id: 0,
+            material,
+            tint: object_tint(material, key, 1000 + salt),
+            texture_seed: hash2(key, 1000 + salt),
+            casts_shadow,
+        });
+    };
+    if let Some(s) = structure_of_hold {
+        let (lo, hi) = (V3::from(s.hold.min), V3::from(s.hold.max));
+        let f = s.floor_z;
+        let deck = hi.z;
+        structure(
+            aabb_box(
+                V3::new(lo.x - 1.0, lo.y - 1.0, f - 1.0),
+                V3::new(hi.x + 1.0, hi.y + 1.0, f),
+            ),
+            Material::Rust,
+            0,
+            false,
+        );
+        // Walls, from below the floor to the deck.
+        structure(
+            aabb_box(
+                V3::new(lo.x - 1.0, lo.y - 1.0, f - 1.0),
+                V3::new(lo.x, hi.y + 1.0, deck),
+            ),
+            Material::Paint,
+            1,
+            true,
+        );
+        structure(
+            aabb_box(
+                V3::new(hi.x, lo.y - 1.0, f - 1.0),
+                V3::new(hi.x + 1.0, hi.y + 1.0, deck),
+            ),
+            Material::Paint,
+            1,
+            true,
+        );
+        structure(
+            aabb_box(
+                V3::new(lo.x - 1.0, lo.y - 1.0, f - 1.0),
+                V3::new(hi.x + 1.0, lo.y, deck),
+            ),
+            Material::Paint,
+            2,
+            true,
+        );
+        structure(
+            aabb_box(
+                V3::new(lo.x - 1.0, hi.y, f - 1.0),
+                V3::new(hi.x + 1.0, hi.y + 1.0, deck),
+            ),
+            Material::Paint,
+            2,
+            true,
+        );
+        // Hopper slopes rising from the tank top's edges to the side walls.
+        let a = s.hopper.angle;
+        let w = s.hopper.tank_top_half_width;
+        let run = hi.y - w;
+        if run > 0.05 {
+            let thick = 2.0;
+            let len = run / a.cos() + 2.0;
+            for side in [-1.0f64, 1.0] {
+                let up = V3::new(0.0, side * a.cos(), a.sin());
+                let normal = V3::new(0.0, -side * a.sin(), a.cos());
+                let mid = V3::new(
+                    0.5 * (lo.x + hi.x),
+                    side * (w + run / 2.0),
+                    f + run * a.tan() / 2.0,
+                );
+                // x = up × normal = side·x̂ keeps the frame right-handed.
+                let rot = from_axes(V3::x() * side, up, normal);
+                let centre = mid - normal * (thick / 2.0);
+                let half = V3::new((hi.x - lo.x) / 2.0, len / 2.0, thick / 2.0);
+                structure(
+                    Placed::new(Solid::Box { half }, rot, centre),
+                    Material::Rust,
+                    3,
+                    true,
+                );
+            }
+        }
+        // Deck around the hatch opening, then the coaming on its edge.
+        let (h0, h1) = (s.hatch.min, s.hatch.max);
+        let d0 = deck - 0.4;
+        // The deck runs 12 m past the hold on every side: far enough to fill the view from 30 m.
+        let (bx0, by0, bx1, by1) = (lo.x - 12.0, lo.y - 12.0, hi.x + 12.0, hi.y + 12.0);
+        structure(
+            aabb_box(V3::new(bx0, by0, d0), V3::new(h0[0], by1, deck)),
+            Material::Paint,
+            4,
+            true,
+        );
+        structure(
+            aabb_box(V3::new(h1[0], by0, d0), V3::new(bx1, by1, deck)),
+            Material::Paint,
+            4,
+            true,
+        );
+        structure(
+            aabb_box(V3::new(h0[0], by0, d0), V3::new(h1[0], h0[1], deck)),
+            Material::Paint,
+            4,
+            true,
+        );
+        structure(
+            aabb_box(V3::new(h0[0], h1[1], d0), V3::new(h1[0], by1, deck)),
+            Material::Paint,
+            4,
+            true,
+        );
+        let c = 0.3;
+        let top = s.hatch.z;
+        structure(
+            aabb_box(
+                V3::new(h0[0] - c, h0[1] - c, deck),
+                V3::new(h0[0], h1[1] + c, top),
+            ),
+            Material::Paint,
+            5,
+            true,
+        );
+        structure(
+            aabb_box(
+                V3::new(h1[0], h0[1] - c, deck),
+                V3::new(h1[0] + c, h1[1] + c, top),
+            ),
+            Material::Paint,
+            5,
+            true,
+        );
+        structure(
+            aabb_box(V3::new(h0[0], h0[1] - c, deck), V3::new(h1[0], h0[1], top)),
+            Material::Paint,
+            5,
+            true,
+        );
+        structure(
+            aabb_box(V3::new(h0[0], h1[1], deck), V3::new(h1[0], h1[1] + c, top)),
+            Material::Paint,
+            5,
+            true,
+        );
+    }
+    if let Some(z) = table_z {
+        let material = if hash2(key, 77) % 2 == 0 {
+            Material::Wood
+        } else {
+            Material::Plastic
+        };
+        structure(
+            aabb_box(V3::new(-3.0, -3.0, z - 0.05), V3::new(3.0, 3.0, z)),
+            material,
+            6,
+            false,
+        );
+    }
+    parts
+}
+
 impl World {
     pub fn from_scene(scene: &Scene) -> Self {
         let key = hash2(scene.seed, scene.index);
-        let mut parts = Vec::new();
-        let mut structure = |placed: Placed, material: Material, salt: u64, casts_shadow: bool| {
-            parts.push(Part {
-                placed,
-                id: 0,
-                material,
-                tint: object_tint(material, key, 1000 + salt),
-                texture_seed: hash2(key, 1000 + salt),
-                casts_shadow,
-            });
-        };
-        if let Some(s) = &scene.structure {
-            let (lo, hi) = (V3::from(s.hold.min), V3::from(s.hold.max));
-            let f = s.floor_z;
-            let deck = hi.z;
-            structure(
-                aabb_box(
-                    V3::new(lo.x - 1.0, lo.y - 1.0, f - 1.0),
-                    V3::new(hi.x + 1.0, hi.y + 1.0, f),
-                ),
-                Material::Rust,
-                0,
-                false,
-            );
-            // Walls, from below the floor to the deck.
-            structure(
-                aabb_box(
-                    V3::new(lo.x - 1.0, lo.y - 1.0, f - 1.0),
-                    V3::new(lo.x, hi.y + 1.0, deck),
-                ),
-                Material::Paint,
-                1,
-                true,
-            );
-            structure(
-                aabb_box(
-                    V3::new(hi.x, lo.y - 1.0, f - 1.0),
-                    V3::new(hi.x + 1.0, hi.y + 1.0, deck),
-                ),
-                Material::Paint,
-                1,
-                true,
-            );
-            structure(
-                aabb_box(
-                    V3::new(lo.x - 1.0, lo.y - 1.0, f - 1.0),
-                    V3::new(hi.x + 1.0, lo.y, deck),
-                ),
-                Material::Paint,
-                2,
-                true,
-            );
-            structure(
-                aabb_box(
-                    V3::new(lo.x - 1.0, hi.y, f - 1.0),
-                    V3::new(hi.x + 1.0, hi.y + 1.0, deck),
-                ),
-                Material::Paint,
-                2,
-                true,
-            );
-            // Hopper slopes rising from the tank top's edges to the side walls.
-            let a = s.hopper.angle;
-            let w = s.hopper.tank_top_half_width;
-            let run = hi.y - w;
-            if run > 0.05 {
-                let thick = 2.0;
-                let len = run / a.cos() + 2.0;
-                for side in [-1.0f64, 1.0] {
-                    let up = V3::new(0.0, side * a.cos(), a.sin());
-                    let normal = V3::new(0.0, -side * a.sin(), a.cos());
-                    let mid = V3::new(
-                        0.5 * (lo.x + hi.x),
-                        side * (w + run / 2.0),
-                        f + run * a.tan() / 2.0,
-                    );
-                    // x = up × normal = side·x̂ keeps the frame right-handed.
-                    let rot = from_axes(V3::x() * side, up, normal);
-                    let centre = mid - normal * (thick / 2.0);
-                    let half = V3::new((hi.x - lo.x) / 2.0, len / 2.0, thick / 2.0);
-                    structure(
-                        Placed::new(Solid::Box { half }, rot, centre),
-                        Material::Rust,
-                        3,
-                        true,
-                    );
-                }
-            }
-            // Deck around the hatch opening, then the coaming on its edge.
-            let (h0, h1) = (s.hatch.min, s.hatch.max);
-            let d0 = deck - 0.4;
-            // The deck runs 12 m past the hold on every side: far enough to fill the view from 30 m.
-            let (bx0, by0, bx1, by1) = (lo.x - 12.0, lo.y - 12.0, hi.x + 12.0, hi.y + 12.0);
-            structure(
-                aabb_box(V3::new(bx0, by0, d0), V3::new(h0[0], by1, deck)),
-                Material::Paint,
-                4,
-                true,
-            );
-            structure(
-                aabb_box(V3::new(h1[0], by0, d0), V3::new(bx1, by1, deck)),
-                Material::Paint,
-                4,
-                true,
-            );
-            structure(
-                aabb_box(V3::new(h0[0], by0, d0), V3::new(h1[0], h0[1], deck)),
-                Material::Paint,
-                4,
-                true,
-            );
-            structure(
-                aabb_box(V3::new(h0[0], h1[1], d0), V3::new(h1[0], by1, deck)),
-                Material::Paint,
-                4,
-                true,
-            );
-            let c = 0.3;
-            let top = s.hatch.z;
-            structure(
-                aabb_box(
-                    V3::new(h0[0] - c, h0[1] - c, deck),
-                    V3::new(h0[0], h1[1] + c, top),
-                ),
-                Material::Paint,
-                5,
-                true,
-            );
-            structure(
-                aabb_box(
-                    V3::new(h1[0], h0[1] - c, deck),
-                    V3::new(h1[0] + c, h1[1] + c, top),
-                ),
-                Material::Paint,
-                5,
-                true,
-            );
-            structure(
-                aabb_box(V3::new(h0[0], h0[1] - c, deck), V3::new(h1[0], h0[1], top)),
-                Material::Paint,
-                5,
-                true,
-            );
-            structure(
-                aabb_box(V3::new(h0[0], h1[1], deck), V3::new(h1[0], h1[1] + c, top)),
-                Material::Paint,
-                5,
-                true,
-            );
-        }
-        if let Some(z) = scene.table_z {
-            let material = if hash2(key, 77) % 2 == 0 {
-                Material::Wood
-            } else {
-                Material::Plastic
-            };
-            structure(
-                aabb_box(V3::new(-3.0, -3.0, z - 0.05), V3::new(3.0, 3.0, z)),
-                material,
-                6,
-                false,
-            );
-        }
+        let mut parts = structure_parts(scene.structure.as_ref(), scene.table_z, key);
         let floor_z = scene.structure.as_ref().map(|s| s.floor_z).unwrap_or(0.0);
         let mut heap = None;
         for obj in &scene.objects {

@@ -39,6 +39,7 @@ pub fn plane_info() -> ModelInfo {
         name: "plane".into(),
         version: "test".into(),
         input_size: (320, 240),
+        structure_prior: false,
         fixed_batch: None,
         requested_provider: Provider::Cpu,
         provider: Provider::Cpu,
