@@ -23,6 +23,10 @@ pub struct ServeArgs {
     /// The ONNX depth model.
     #[arg(long, env = "QUAYGRASP_MODEL")]
     pub model: Option<PathBuf>,
+    /// Confidence calibration (model/calibration.json from scripts/eval_all.sh);
+    /// a missing file leaves the planner's raw scores.
+    #[arg(long, env = "QUAYGRASP_CALIBRATION")]
+    pub calibration: Option<PathBuf>,
     /// Most frames per model execution.
     #[arg(long, env = "QUAYGRASP_MAX_BATCH_SIZE")]
     pub max_batch_size: Option<usize>,
@@ -61,12 +65,16 @@ pub struct ServeArgs {
     pub log_json: Option<bool>,
 }
 
+/// Where the service looks for its confidence calibration by default.
+pub const DEFAULT_CALIBRATION_PATH: &str = "model/calibration.json";
+
 /// The effective configuration, logged at start-up.
 #[derive(Debug, Clone, Serialize)]
 pub struct ServeConfig {
     pub http_addr: SocketAddr,
     pub grpc_addr: SocketAddr,
     pub model: PathBuf,
+    pub calibration: PathBuf,
     pub max_batch_size: usize,
     pub max_queue_delay_ms: u64,
     pub max_queue_size: usize,
@@ -87,6 +95,7 @@ impl Default for ServeConfig {
             http_addr: "0.0.0.0:8080".parse().expect("static"),
             grpc_addr: "0.0.0.0:50051".parse().expect("static"),
             model: PathBuf::from(crate::depth::DEFAULT_MODEL_PATH),
+            calibration: PathBuf::from(DEFAULT_CALIBRATION_PATH),
             max_batch_size: 4,
             max_queue_delay_ms: 5,
             max_queue_size: 64,
@@ -126,6 +135,11 @@ impl ServeConfig {
             http_addr: args.http_addr.or(file.http_addr).unwrap_or(d.http_addr),
             grpc_addr: args.grpc_addr.or(file.grpc_addr).unwrap_or(d.grpc_addr),
             model: args.model.clone().or(file.model).unwrap_or(d.model),
+            calibration: args
+                .calibration
+                .clone()
+                .or(file.calibration)
+                .unwrap_or(d.calibration),
             max_batch_size: args
                 .max_batch_size
                 .or(file.max_batch_size)

@@ -5,9 +5,17 @@
 //! - [`rng`]: the deterministic generator behind every seeded result.
 //! - [`sim`]: the scene simulator (ship holds and the reference bench), an analytic
 //!   ray caster that writes RGB, depth, sensor depth, masks and scene.json.
-//! - [`depth`]: monocular metric depth: preprocessing, the ONNX Runtime backend, png16_mm.
+//! - [`depth`]: monocular metric depth: preprocessing, the prior (plane, or the empty
+//!   hold), the ONNX Runtime backend, sensor/prediction fusion, png16_mm.
 //! - [`grasp`]: the grasp planner: depth frame → height map → segments → ranked,
 //!   collision-checked picks (unit loads) and digs (bulk).
+//! - [`frame`]: request images (JPEG, PNG, raw RGB8; depth png16_mm, f32_m) with limits.
+//! - [`batcher`]: the dynamic batcher: one queue task, model threads, deadlines.
+//! - [`service`]: the pipeline every listener shares (validate, infer, fuse, plan).
+//! - [`api`], [`server`]: gRPC and HTTP listeners in one process; start-up, health, drain.
+//! - [`error`]: one error enum mapped to HTTP and gRPC codes.
+//! - [`config`], [`telemetry`]: configuration; logs and Prometheus metrics.
+//! - [`eval`]: grasp quality against the simulator's ground truth, with calibration.
 //! - [`cli`]: the `quaygrasp` subcommands; the binary only calls [`cli::main`].
 //!
 //! The core (geometry, simulator, planner) does no network I/O.
@@ -20,6 +28,7 @@ pub mod cli;
 pub mod config;
 pub mod depth;
 pub mod error;
+pub mod eval;
 pub mod frame;
 pub mod grasp;
 pub mod rng;

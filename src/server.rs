@@ -67,6 +67,7 @@ pub async fn start(
                 max_pixels: (config.max_megapixels * 1e6) as u64,
                 max_side: 8192,
             },
+            calibration: load_calibration(&config.calibration)?.map(Arc::new),
         },
         batcher,
         model,
@@ -199,4 +200,21 @@ pub async fn shutdown_signal() {
     }
     #[cfg(not(unix))]
     let _ = tokio::signal::ctrl_c().await;
+}
+
+/// The confidence calibration, if its file exists; a file that exists but does not
+/// parse is a configuration error.
+fn load_calibration(
+    path: &std::path::Path,
+) -> anyhow::Result<Option<crate::eval::calibrate::CalibrationSet>> {
+    if !path.exists() {
+        tracing::warn!(path = %path.display(), "no confidence calibration: grasps carry the planner's raw scores");
+        return Ok(None);
+    }
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| anyhow::anyhow!("calibration {}: {e}", path.display()))?;
+    let set: crate::eval::calibrate::CalibrationSet = serde_json::from_str(&text)
+        .map_err(|e| anyhow::anyhow!("calibration {}: {e}", path.display()))?;
+    tracing::info!(path = %path.display(), maps = ?set.maps.keys().collect::<Vec<_>>(), "confidence calibration loaded");
+    Ok(Some(set))
 }

@@ -4,7 +4,9 @@ use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
 mod depth;
+mod eval;
 mod plan;
+mod prior;
 pub mod serve;
 mod sim;
 
@@ -29,6 +31,10 @@ enum Command {
     Plan(plan::PlanArgs),
     /// Predict metric depth for one frame and write it as png16_mm.
     Depth(depth::DepthArgs),
+    /// Judge grasps on fresh simulated scenes and write results.json.
+    Eval(eval::EvalArgs),
+    /// Write the depth model's prior input for simulated frames (used by training).
+    Prior(prior::PriorArgs),
 }
 
 /// Parses the arguments, runs the subcommand and turns any error into a one-line message.
@@ -39,6 +45,8 @@ pub fn main() -> ExitCode {
         Command::Serve(args) => serve::run(args),
         Command::Plan(args) => plan::run(args),
         Command::Depth(args) => depth::run(args),
+        Command::Prior(args) => prior::run(args),
+        Command::Eval(args) => eval::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

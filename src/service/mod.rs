@@ -8,6 +8,7 @@ use crate::batcher::{Batcher, PreparedFrame};
 use crate::camera::CameraModel;
 use crate::depth::{self, fusion, ModelInfo};
 use crate::error::ServiceError;
+use crate::eval::calibrate::CalibrationSet;
 use crate::frame::{DecodeLimits, DepthFrame};
 use crate::grasp::{self, DepthImage, Grasp, GripperSpec, Workspace};
 use crate::telemetry;
@@ -87,6 +88,9 @@ pub struct EngineConfig {
     pub default_max_grasps: usize,
     #[serde(skip)]
     pub decode_limits: DecodeLimits,
+    /// Maps the planner's raw scores to success probabilities; None keeps them raw.
+    #[serde(skip)]
+    pub calibration: Option<Arc<CalibrationSet>>,
 }
 
 impl Default for EngineConfig {
@@ -96,6 +100,7 @@ impl Default for EngineConfig {
             max_timeout: Duration::from_secs(10),
             default_max_grasps: 5,
             decode_limits: DecodeLimits::default(),
+            calibration: None,
         }
     }
 }
@@ -215,7 +220,7 @@ impl Engine {
             // Submitted together so the batcher forms a batch of n.
             let mut jobs = Vec::with_capacity(n);
             for _ in 0..n {
-                let frame = prepare(&rgb, &camera, 0.0, self.model.input_size)?;
+                let frame = prepare(&rgb, &camera, 0.0, None, self.model.input_size)?;
                 let batcher = self.batcher.clone();
                 jobs.push(tokio::spawn(
                     async move { batcher.infer(frame, deadline).await },
@@ -247,6 +252,18 @@ impl Engine {
         raw: RawPlanRequest,
         deadline: Instant,
     ) -> Result<PlanResponse, ServiceError> {
+        self.plan_with_depth(raw, deadline)
+            .await
+            .map(|(plan, _)| plan)
+    }
+
+    /// [`Engine::plan`], also returning the depth the plan was made from (the
+    /// evaluation scores it against ground truth).
+    pub async fn plan_with_depth(
+        self: &Arc<Self>,
+        raw: RawPlanRequest,
+        deadline: Instant,
+    ) -> Result<(PlanResponse, DepthImage), ServiceError> {
         let start = Instant::now();
         self.in_flight.fetch_add(1, Ordering::AcqRel);
         let _guard = InFlight(&self.in_flight);
@@ -266,14 +283,28 @@ impl Engine {
         raw: RawPlanRequest,
         deadline: Instant,
         start: Instant,
-    ) -> Result<PlanResponse, ServiceError> {
+    ) -> Result<(PlanResponse, DepthImage), ServiceError> {
         let limits = self.config.decode_limits;
         let default_grasps = self.config.default_max_grasps;
         let input_size = self.model.input_size;
+        let structure_prior = self.model.structure_prior;
         let (decoded, prepared) = blocking(move || {
             let d = request::validate(raw, &limits, default_grasps)?;
+            // The empty hold as the model's prior, when the request describes it and the
+            // model was trained for it.
+            let structure = d
+                .workspace
+                .as_ref()
+                .filter(|_| structure_prior)
+                .map(depth::StructurePrior::new);
             let prepared = match &d.rgb {
-                Some(rgb) => Some(prepare(rgb, &d.camera, d.floor_z, input_size)?),
+                Some(rgb) => Some(prepare(
+                    rgb,
+                    &d.camera,
+                    d.floor_z,
+                    structure.as_ref(),
+                    input_size,
+                )?),
                 None => None,
             };
             Ok::<_, ServiceError>((d, prepared))
@@ -294,7 +325,14 @@ impl Engine {
             }
             None => None,
         };
-        let planned = blocking(move || reconstruct_and_plan(decoded, predicted)).await??;
+        let with_workspace = decoded.workspace.is_some();
+        let mut planned = blocking(move || reconstruct_and_plan(decoded, predicted)).await??;
+        if let Some(calibration) = &self.config.calibration {
+            let key = CalibrationSet::key(with_workspace, planned.source.as_str());
+            for g in &mut planned.grasps {
+                g.confidence = calibration.apply(&key, g.confidence);
+            }
+        }
         timings.reconstruct = planned.reconstruct_ms;
         timings.plan = planned.plan_ms;
         telemetry::stage(
@@ -304,7 +342,7 @@ impl Engine {
         telemetry::stage("plan", Duration::from_secs_f64(planned.plan_ms / 1e3));
         timings.total = ms(start.elapsed());
         telemetry::grasps(planned.grasps.iter().map(|g| g.confidence));
-        Ok(PlanResponse {
+        let response = PlanResponse {
             frame_id: planned.frame_id,
             grasps: planned.grasps,
             depth_source: planned.source,
@@ -312,7 +350,8 @@ impl Engine {
             timings_ms: timings,
             frame: "world",
             alignment: planned.alignment,
-        })
+        };
+        Ok((response, planned.depth))
     }
 }
 
@@ -324,16 +363,23 @@ pub struct Planned {
     pub alignment: Option<AlignmentReport>,
     pub reconstruct_ms: f64,
     pub plan_ms: f64,
+    /// The depth the plan was made from, at the frame's resolution.
+    pub depth: DepthImage,
 }
 
-/// Preprocesses one RGB frame for the model.
+/// Preprocesses one RGB frame for the model: the structure prior of a known hold, or
+/// the plane prior of the reference plane at `floor_z`.
 pub fn prepare(
     rgb: &image::RgbImage,
     camera: &CameraModel,
     floor_z: f64,
+    structure: Option<&depth::StructurePrior>,
     input_size: (u32, u32),
 ) -> Result<PreparedFrame, ServiceError> {
-    let frame = depth::Frame::new(rgb, camera, floor_z)?;
+    let mut frame = depth::Frame::new(rgb, camera, floor_z)?;
+    if let Some(structure) = structure {
+        frame = frame.with_structure(structure);
+    }
     let input = depth::preprocess(&[frame], input_size)?;
     Ok(PreparedFrame::from_input(input))
 }
@@ -390,5 +436,6 @@ pub fn reconstruct_and_plan(
         alignment,
         reconstruct_ms,
         plan_ms: ms(t1.elapsed()),
+        depth,
     })
 }

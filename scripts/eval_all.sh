@@ -1,0 +1,49 @@
+#!/usr/bin/env bash
+# The whole grasp-quality evaluation (issue 5): both protocols in all three modes,
+# through the service's pipeline with the committed model, then the service's
+# confidence calibration (model/calibration.json) from each run's calibration split.
+#
+#   scripts/eval_all.sh [OUT]     (default OUT = eval/)
+#
+# Seeds: test 11, calibration 11 + 1000003; both disjoint from the depth model's.
+set -euo pipefail
+cd "$(dirname "${BASH_SOURCE[0]}")/.."
+OUT="${1:-eval}"
+ORT_DYLIB_PATH="$(scripts/fetch-onnxruntime.sh | tail -n 1)"
+export ORT_DYLIB_PATH
+cargo build --release --locked --bin quaygrasp >&2
+start=$(date +%s)
+for scenario in bench hold; do
+    scenes=135; [[ $scenario == hold ]] && scenes=375
+    for mode in rgb rgbd depth; do
+        target/release/quaygrasp eval --scenario "$scenario" --scenes "$scenes" --seed 11 \
+            --mode "$mode" --out "$OUT/${scenario}_${mode}"
+    done
+done
+python3 - "$OUT" <<'PY'
+import json, os, sys
+out = sys.argv[1]
+maps, rows = {}, []
+for scenario in ("bench", "hold"):
+    for mode in ("rgb", "rgbd", "depth"):
+        d = os.path.join(out, f"{scenario}_{mode}")
+        r = json.load(open(os.path.join(d, "results.json")))
+        maps[f"{scenario}/{mode}"] = json.load(open(os.path.join(d, "calibration.json")))
+        o = r["overall"]
+        worst = min(r["classes"].items(), key=lambda kv: kv[1]["success_rate"])
+        rows.append({"scenario": scenario, "mode": mode, "attempts": o["attempts"],
+                     "success_rate": o["success_rate"], "pose_accuracy": o["pose_accuracy"],
+                     "ece": o["ece"], "ece_raw": o["ece_raw"], "worst_class": worst[0],
+                     "worst_class_success": worst[1]["success_rate"],
+                     "dig_success": r["classes"].get("bulk", {}).get("success_rate"),
+                     "depth_abs_rel": r["depth"]["abs_rel"], "wall_s": r["wall_s"]})
+json.dump({"maps": maps}, open("model/calibration.json", "w"), indent=1)
+json.dump(rows, open(os.path.join(out, "summary.json"), "w"), indent=1)
+for x in rows:
+    pose = "n/a" if x["pose_accuracy"] is None else "%.1f %%" % (100 * x["pose_accuracy"])
+    dig = "" if x["dig_success"] is None else "  dig %.1f %%" % (100 * x["dig_success"])
+    print("%-5s %-5s success %5.1f %%  pose %s  ECE %.3f (raw %.3f)  worst %s %.0f %%%s" % (
+        x["scenario"], x["mode"], 100 * x["success_rate"], pose, x["ece"], x["ece_raw"],
+        x["worst_class"], 100 * x["worst_class_success"], dig))
+PY
+echo "eval set: $(( $(date +%s) - start )) s; calibration -> model/calibration.json" >&2

@@ -1,0 +1,758 @@
+//! The geometric grasp test: a top-ranked grasp judged against the simulator's
+//! ground truth (the solids of scene.json), never against the planner's own
+//! height map.
+//!
+//! A **pick** succeeds when every rule holds ([`Rule`] names them):
+//! 1. `no_object`: an object lies under the grasp centre (a vertical ray from
+//!    above hits it first); it is the *target*.
+//! 2. `axis`: the jaws close across a graspable axis: within [`AXIS_TOL_DEG`]
+//!    of a direction where the target's extent is locally smallest (a face
+//!    met square-on, a cylinder's diameter, a lying coil's ends), and that
+//!    extent fits the gripper.
+//! 3. `width`: the target's true extent along the closing axis fits between
+//!    the opening the tool is commanded to (`width` plus its margin) and the
+//!    commanded opening fits the gripper's `max_opening`.
+//! 4. `stable`: the grasp centre lies within [`STABLE_SHARE`] of the target's
+//!    size from its centre of mass along each horizontal axis of the target.
+//! 5. `depth`: the fingertips reach below the target's true top by the finger
+//!    depth, or by [`MIN_GRIP_SHARE`] of the target's height when it is
+//!    shorter than the fingers.
+//! 6. `collision`: at approach (the open jaws descending from above the
+//!    coaming to their tips) and while closing (the jaws sweeping in to the
+//!    target), neither jaw enters a neighbour, the floor, a hold wall or the
+//!    deck and coaming (every jaw corner stays inside the hatch opening).
+//!
+//! A **dig** succeeds when the open grab's footprint lies inside the hatch
+//! opening (`outside_hatch`) and the material it takes, landing on the
+//! rendered heap and sinking its finger depth, is at least half the grab's
+//! capacity (`bite`).
+
+use nalgebra::{Matrix3, Point3, Vector3};
+use serde::Serialize;
+
+use crate::grasp::{Grasp, GraspKind};
+use crate::sim::geometry::Ray;
+use crate::sim::heap::HeapField;
+use crate::sim::scene::{Gripper, Scene, SceneObject};
+use crate::sim::world::{object_sdf, object_solids, placed_solids};
+
+/// Angle tolerance between the closing axis and a graspable axis.
+pub const AXIS_TOL_DEG: f64 = 15.0;
+/// Largest offset of the grasp centre from the centre of mass, per horizontal
+/// axis, as a share of the target's size along it.
+pub const STABLE_SHARE: f64 = 0.2;
+/// The jaws must overlap a target shorter than the fingers by this share of its height.
+pub const MIN_GRIP_SHARE: f64 = 0.6;
+/// Penetration (m) below which a jaw touching a solid is not a collision.
+pub const CONTACT_TOL: f64 = 0.01;
+/// Pose detection: position within this share of the target's size ...
+pub const POSE_POSITION_SHARE: f64 = 0.1;
+/// ... and yaw within this many degrees, modulo the target's symmetry.
+pub const POSE_YAW_DEG: f64 = 10.0;
+/// The least share of the grab's capacity a dig must bite.
+pub const MIN_BITE_SHARE: f64 = 0.5;
+
+/// The rules, in the order they are tested.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Rule {
+    /// The planner returned no grasp at all.
+    NoGrasp,
+    NoObject,
+    Axis,
+    Width,
+    Stable,
+    Depth,
+    Collision,
+    OutsideHatch,
+    Bite,
+}
+
+impl Rule {
+    pub fn name(self) -> &'static str {
+        match self {
+            Rule::NoGrasp => "no_grasp",
+            Rule::NoObject => "no_object",
+            Rule::Axis => "axis",
+            Rule::Width => "width",
+            Rule::Stable => "stable",
+            Rule::Depth => "depth",
+            Rule::Collision => "collision",
+            Rule::OutsideHatch => "outside_hatch",
+            Rule::Bite => "bite",
+        }
+    }
+}
+
+/// The judgement of one grasp.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Verdict {
+    /// Every rule the grasp broke (empty: success).
+    pub failed: Vec<Rule>,
+    /// The scene id of the target, for picks that have one.
+    pub target: Option<u16>,
+    /// Pose detection for the target: position and yaw both within tolerance.
+    pub pose_ok: Option<bool>,
+    /// Ground-truth bite, m³ (digs).
+    pub bite_m3: Option<f64>,
+    /// How far the fingertips reach below the target's true top, as a share of
+    /// what the depth rule needs (picks).
+    pub grip_share: Option<f64>,
+}
+
+impl Verdict {
+    pub fn success(&self) -> bool {
+        self.failed.is_empty()
+    }
+}
+
+/// Judges `grasp` in `scene`; `gripper` is the tool it was planned for.
+pub fn judge(scene: &Scene, grasp: &Grasp) -> Verdict {
+    match grasp.kind {
+        GraspKind::Pick => judge_pick(scene, grasp),
+        GraspKind::Dig => judge_dig(scene, grasp),
+    }
+}
+
+/// The verdict when the planner proposed nothing.
+pub fn no_grasp() -> Verdict {
+    Verdict {
+        failed: vec![Rule::NoGrasp],
+        target: None,
+        pose_ok: None,
+        bite_m3: None,
+        grip_share: None,
+    }
+}
+
+fn horizontal(v: Vector3<f64>) -> Option<Vector3<f64>> {
+    let h = Vector3::new(v.x, v.y, 0.0);
+    let n = h.norm();
+    (n > 1e-9).then(|| h / n)
+}
+
+/// The object's extent along unit direction `a` (its support width).
+pub fn extent_along(o: &SceneObject, a: &Vector3<f64>) -> f64 {
+    let r = o.pose.rotation_matrix();
+    let t = o.pose.translation_vector();
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for (solid, rl, tl) in object_solids(o) {
+        let rw: Matrix3<f64> = r * rl;
+        let c = (r * tl + t).dot(a);
+        let s = support(&solid, &rw, a);
+        lo = lo.min(c - s);
+        hi = hi.max(c + s);
+    }
+    hi - lo
+}
+
+/// Half-width of a solid along `a`, with rotation `r` (world from local).
+fn support(solid: &crate::sim::geometry::Solid, r: &Matrix3<f64>, a: &Vector3<f64>) -> f64 {
+    use crate::sim::geometry::Solid;
+    let local = r.transpose() * a;
+    match *solid {
+        Solid::Box { half } => {
+            half.x * local.x.abs() + half.y * local.y.abs() + half.z * local.z.abs()
+        }
+        Solid::Tube {
+            r_out, half_len, ..
+        } => r_out * (1.0 - local.z * local.z).max(0.0).sqrt() + half_len * local.z.abs(),
+        Solid::HexPrism {
+            r_corner, half_len, ..
+        } => r_corner * (1.0 - local.z * local.z).max(0.0).sqrt() + half_len * local.z.abs(),
+    }
+}
+
+/// Extent over horizontal yaw, one sample per degree over 180°.
+fn extent_profile(o: &SceneObject) -> Vec<f64> {
+    (0..180)
+        .map(|d| {
+            let a = (d as f64).to_radians();
+            extent_along(o, &Vector3::new(a.cos(), a.sin(), 0.0))
+        })
+        .collect()
+}
+
+/// Yaws (degrees, mod 180) where the extent is locally smallest, including flat stretches.
+fn graspable_yaws(profile: &[f64], max_opening: f64) -> Vec<usize> {
+    let n = profile.len();
+    (0..n)
+        .filter(|&i| {
+            let e = profile[i];
+            let (l, r) = (profile[(i + n - 1) % n], profile[(i + 1) % n]);
+            e <= l + 1e-6 && e <= r + 1e-6 && e <= max_opening
+        })
+        .collect()
+}
+
+fn yaw_deg(a: &Vector3<f64>) -> f64 {
+    a.y.atan2(a.x).to_degrees().rem_euclid(180.0)
+}
+
+/// Smallest difference between two yaws modulo `period` degrees.
+fn yaw_diff(a: f64, b: f64, period: f64) -> f64 {
+    let d = (a - b).rem_euclid(period);
+    d.min(period - d)
+}
+
+/// The object under (x, y) and its top there: the first object a vertical ray
+/// from high above hits, where the ray meets the object's box envelope (so the
+/// bore of a coil, tape roll or gear counts as the object it belongs to). The
+/// top is where the ray meets the solid, or the envelope's top over a bore.
+pub fn object_under(scene: &Scene, x: f64, y: f64) -> Option<(&SceneObject, f64)> {
+    use crate::sim::geometry::{Placed, Solid};
+    let ray = Ray {
+        origin: Point3::new(x, y, 1e3),
+        dir: Vector3::new(0.0, 0.0, -1.0),
+    };
+    let mut best: Option<(&SceneObject, f64, f64)> = None;
+    for o in scene.objects.iter().filter(|o| o.heap.is_none()) {
+        let envelope = Placed::new(
+            Solid::Box {
+                half: Vector3::from(o.size) / 2.0,
+            },
+            o.pose.rotation_matrix(),
+            o.pose.translation_vector(),
+        );
+        let Some((t_env, _)) = envelope.intersect(&ray, 0.0, 2e3) else {
+            continue;
+        };
+        let solid_top = placed_solids(o)
+            .iter()
+            .filter_map(|p| p.intersect(&ray, 0.0, 2e3))
+            .map(|(t, _)| 1e3 - t)
+            .fold(f64::NEG_INFINITY, f64::max);
+        let envelope_top = 1e3 - t_env;
+        let top = if solid_top.is_finite() {
+            solid_top
+        } else {
+            envelope_top
+        };
+        if best.is_none_or(|(_, _, bz)| envelope_top > bz) {
+            best = Some((o, top, envelope_top));
+        }
+    }
+    best.map(|(o, top, _)| (o, top))
+}
+
+/// The tool's two jaws: inner faces `half_gap` from the centre along `axis`.
+struct Jaws {
+    centre: [f64; 2],
+    axis: [f64; 2],
+    thickness: f64,
+    width: f64,
+}
+
+impl Jaws {
+    /// Sample points of both jaws with inner faces at `half_gap`, between `z0` and `z1`.
+    fn points(&self, half_gap: f64, z0: f64, z1: f64, out: &mut Vec<Point3<f64>>) {
+        let [ax, ay] = self.axis;
+        let (px, py) = (-ay, ax);
+        let zs = ((z1 - z0) / 0.05).ceil().max(1.0) as usize;
+        for sign in [-1.0, 1.0] {
+            for i in 0..=2 {
+                let s = sign * (half_gap + self.thickness * i as f64 / 2.0);
+                for j in 0..=4 {
+                    let t = self.width * (j as f64 / 4.0 - 0.5);
+                    for k in 0..=zs {
+                        let z = z0 + (z1 - z0) * k as f64 / zs as f64;
+                        out.push(Point3::new(
+                            self.centre[0] + ax * s + px * t,
+                            self.centre[1] + ay * s + py * t,
+                            z,
+                        ));
+                    }
+                }
+            }
+        }
+    }
+
+    /// The xy corners of both jaws at `half_gap`.
+    fn corners(&self, half_gap: f64) -> Vec<[f64; 2]> {
+        let [ax, ay] = self.axis;
+        let (px, py) = (-ay, ax);
+        let mut c = Vec::with_capacity(8);
+        for sign in [-1.0, 1.0] {
+            for s in [half_gap, half_gap + self.thickness] {
+                for t in [-self.width / 2.0, self.width / 2.0] {
+                    c.push([
+                        self.centre[0] + sign * ax * s + px * t,
+                        self.centre[1] + sign * ay * s + py * t,
+                    ]);
+                }
+            }
+        }
+        c
+    }
+}
+
+fn judge_pick(scene: &Scene, g: &Grasp) -> Verdict {
+    let mut failed = Vec::new();
+    let gripper = &scene.gripper;
+    let [x, y, z] = g.position;
+    let Some((target, top_z)) = object_under(scene, x, y) else {
+        return Verdict {
+            failed: vec![Rule::NoObject],
+            target: None,
+            pose_ok: None,
+            bite_m3: None,
+            grip_share: None,
+        };
+    };
+    let axis = Vector3::from(g.closing_axis);
+    let axis = horizontal(axis).unwrap_or_else(Vector3::x);
+    let profile = extent_profile(target);
+    let yaw = yaw_deg(&axis);
+    let graspable = graspable_yaws(&profile, gripper.max_opening);
+    if !graspable
+        .iter()
+        .any(|&k| yaw_diff(yaw, k as f64, 180.0) <= AXIS_TOL_DEG)
+    {
+        failed.push(Rule::Axis);
+    }
+    let extent = extent_along(target, &axis);
+    let opening = g.width + 2.0 * g.features.opening_margin.max(0.0);
+    if extent > opening + CONTACT_TOL || opening > gripper.max_opening + 1e-6 {
+        failed.push(Rule::Width);
+    }
+    let r = target.pose.rotation_matrix();
+    let com = target.pose.translation_vector();
+    let offset = Vector3::new(x - com.x, y - com.y, 0.0);
+    let stable = (0..3).all(|i| {
+        let col: Vector3<f64> = r.column(i).into();
+        match horizontal(col) {
+            // Only axes that lie mostly in the horizontal plane bound the region.
+            Some(h) if col.z.abs() < 0.7 => {
+                let size = extent_along(target, &h);
+                offset.dot(&h).abs() <= STABLE_SHARE * size
+            }
+            _ => true,
+        }
+    });
+    if !stable {
+        failed.push(Rule::Stable);
+    }
+    // The planner's fingertips: the centre is midway down its grip.
+    let grip = g.features.grip_depth.max(0.0);
+    let z_tip = z - grip / 2.0;
+    let (bottom, _) = vertical_range(target);
+    let needed = gripper.finger_depth.min(MIN_GRIP_SHARE * (top_z - bottom));
+    let grip_share = (top_z - z_tip) / needed.max(1e-6);
+    if top_z - z_tip < needed - CONTACT_TOL {
+        failed.push(Rule::Depth);
+    }
+    if collides(scene, target, g, gripper, z_tip, extent, opening) {
+        failed.push(Rule::Collision);
+    }
+    Verdict {
+        failed,
+        target: Some(target.id),
+        pose_ok: Some(pose_ok(target, g, &profile)),
+        bite_m3: None,
+        grip_share: Some(grip_share),
+    }
+}
+
+/// Lowest and highest z of an object.
+fn vertical_range(o: &SceneObject) -> (f64, f64) {
+    let z = Vector3::z();
+    let c = o.pose.translation[2];
+    let e = extent_along(o, &z) / 2.0;
+    (c - e, c + e)
+}
+
+fn collides(
+    scene: &Scene,
+    target: &SceneObject,
+    g: &Grasp,
+    gripper: &Gripper,
+    z_tip: f64,
+    extent: f64,
+    opening: f64,
+) -> bool {
+    let axis = horizontal(Vector3::from(g.closing_axis)).unwrap_or_else(Vector3::x);
+    let jaws = Jaws {
+        centre: [g.position[0], g.position[1]],
+        axis: [axis.x, axis.y],
+        thickness: gripper.jaw_thickness.unwrap_or(0.1),
+        width: gripper.jaw_width,
+    };
+    let floor_z = scene
+        .structure
+        .as_ref()
+        .map(|s| s.floor_z)
+        .or(scene.table_z)
+        .unwrap_or(0.0);
+    if z_tip < floor_z - CONTACT_TOL {
+        return true;
+    }
+    let z_jaw_top = z_tip + gripper.finger_depth;
+    if let Some(s) = &scene.structure {
+        // Below the coaming top the jaws must be inside the hatch opening (which
+        // lies inside the hold's walls).
+        let inside =
+            |c: &[f64; 2]| (0..2).all(|i| c[i] >= s.hatch.min[i] && c[i] <= s.hatch.max[i]);
+        if z_tip < s.hatch.z && !jaws.corners(opening / 2.0).iter().all(inside) {
+            return true;
+        }
+    }
+    // Approach: the open jaws from above everything down to their tips.
+    let z_high = scene
+        .objects
+        .iter()
+        .filter(|o| o.heap.is_none())
+        .map(|o| vertical_range(o).1)
+        .fold(z_jaw_top, f64::max)
+        + 0.1;
+    let mut pts = Vec::new();
+    jaws.points(opening / 2.0, z_tip, z_high, &mut pts);
+    let hit =
+        |o: &SceneObject, pts: &[Point3<f64>]| pts.iter().any(|p| object_sdf(o, p) < -CONTACT_TOL);
+    let solids: Vec<&SceneObject> = scene.objects.iter().filter(|o| o.heap.is_none()).collect();
+    if solids.iter().any(|o| hit(o, &pts)) {
+        return true;
+    }
+    if let Some(h) = scene.objects.iter().find_map(|o| o.heap.as_ref()) {
+        let field = HeapField::new(h, floor_z);
+        if pts
+            .iter()
+            .any(|p| p.z < field.rendered_height(p.x, p.y) - CONTACT_TOL)
+        {
+            return true;
+        }
+    }
+    // Closing: the jaws sweep in from the opening to the target's faces.
+    let mut sweep = Vec::new();
+    let (from, to) = (opening / 2.0, (extent / 2.0).min(opening / 2.0));
+    for k in 0..=4 {
+        let half = to + (from - to) * k as f64 / 4.0;
+        jaws.points(half, z_tip, z_jaw_top, &mut sweep);
+    }
+    solids
+        .iter()
+        .filter(|o| o.id != target.id)
+        .any(|o| hit(o, &sweep))
+}
+
+/// Pose detection: the grasp centre within [`POSE_POSITION_SHARE`] of the target's
+/// size from its centre (xy), and the closing axis within [`POSE_YAW_DEG`] of the
+/// target's narrowest horizontal direction, modulo its symmetry.
+fn pose_ok(target: &SceneObject, g: &Grasp, profile: &[f64]) -> bool {
+    let com = target.pose.translation_vector();
+    let size = profile.iter().copied().fold(0.0, f64::max);
+    let d = ((g.position[0] - com.x).powi(2) + (g.position[1] - com.y).powi(2)).sqrt();
+    let position_ok = d <= POSE_POSITION_SHARE * size;
+    let (lo, hi) = profile
+        .iter()
+        .fold((f64::INFINITY, 0.0f64), |(l, h), &e| (l.min(e), h.max(e)));
+    let axis = horizontal(Vector3::from(g.closing_axis)).unwrap_or_else(Vector3::x);
+    let yaw = yaw_deg(&axis);
+    let yaw_ok = if hi - lo < 0.02 * hi {
+        // Round in plan: every yaw is the same.
+        true
+    } else {
+        // Square footprints repeat every 90°, others every 180°.
+        let narrow = profile
+            .iter()
+            .enumerate()
+            .min_by(|a, b| a.1.total_cmp(b.1))
+            .map(|(k, _)| k as f64)
+            .unwrap_or(0.0);
+        let across = profile[((narrow as usize) + 90) % 180];
+        let period = if across < lo * 1.05 { 90.0 } else { 180.0 };
+        yaw_diff(yaw, narrow, period) <= POSE_YAW_DEG
+    };
+    position_ok && yaw_ok
+}
+
+fn judge_dig(scene: &Scene, g: &Grasp) -> Verdict {
+    let mut failed = Vec::new();
+    let gripper = &scene.gripper;
+    let axis = horizontal(Vector3::from(g.closing_axis)).unwrap_or_else(Vector3::x);
+    let jaws = Jaws {
+        centre: [g.position[0], g.position[1]],
+        axis: [axis.x, axis.y],
+        thickness: gripper.jaw_thickness.unwrap_or(0.1),
+        width: gripper.jaw_width,
+    };
+    let half_open = g.width / 2.0;
+    if let Some(s) = &scene.structure {
+        let inside =
+            |c: &[f64; 2]| (0..2).all(|i| c[i] >= s.hatch.min[i] && c[i] <= s.hatch.max[i]);
+        if !jaws.corners(half_open).iter().all(inside) {
+            failed.push(Rule::OutsideHatch);
+        }
+    }
+    let floor_z = scene.structure.as_ref().map(|s| s.floor_z).unwrap_or(0.0);
+    let bite = scene
+        .objects
+        .iter()
+        .find_map(|o| o.heap.as_ref())
+        .map(|h| {
+            let field = HeapField::new(h, floor_z);
+            true_bite(&field, floor_z, &jaws, half_open, gripper.finger_depth)
+        })
+        .unwrap_or(0.0);
+    let capacity = gripper.capacity_m3.unwrap_or(f64::INFINITY);
+    if bite < MIN_BITE_SHARE * capacity {
+        failed.push(Rule::Bite);
+    }
+    Verdict {
+        failed,
+        target: None,
+        pose_ok: None,
+        bite_m3: Some(bite),
+        grip_share: None,
+    }
+}
+
+/// The material an open grab takes: it lands where a jaw first meets the
+/// rendered heap, sinks `finger_depth`, and closes over its open footprint.
+fn true_bite(
+    field: &HeapField,
+    floor_z: f64,
+    jaws: &Jaws,
+    half_open: f64,
+    finger_depth: f64,
+) -> f64 {
+    let mut pts = Vec::new();
+    jaws.points(half_open, 0.0, 0.0, &mut pts);
+    let land = pts
+        .iter()
+        .map(|p| field.rendered_height(p.x, p.y))
+        .fold(f64::NEG_INFINITY, f64::max);
+    let z_tip = (land - finger_depth).max(floor_z);
+    let [ax, ay] = jaws.axis;
+    let (px, py) = (-ay, ax);
+    let n = 24;
+    let (ls, lt) = (2.0 * half_open, jaws.width);
+    let cell = ls * lt / (n * n) as f64;
+    let mut v = 0.0;
+    for i in 0..n {
+        for j in 0..n {
+            let s = ls * ((i as f64 + 0.5) / n as f64 - 0.5);
+            let t = lt * ((j as f64 + 0.5) / n as f64 - 0.5);
+            let (x, y) = (
+                jaws.centre[0] + ax * s + px * t,
+                jaws.centre[1] + ay * s + py * t,
+            );
+            v += (field.rendered_height(x, y) - z_tip).max(0.0) * cell;
+        }
+    }
+    v
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grasp::GraspFeatures;
+    use crate::sim::scene::*;
+    use crate::sim::{generate_scene, Scenario, SceneSpec};
+
+    /// A scene with one upright 2 × 1.2 × 1 m crate at the origin on the tank
+    /// top, yawed 0, plus whatever `extra` adds.
+    fn crate_scene(extra: Vec<SceneObject>) -> Scene {
+        let mut scene = generate_scene(
+            Scenario::Hold,
+            1,
+            0,
+            320,
+            240,
+            &SceneSpec {
+                class: Some("crate".into()),
+                arrangement: Some(Arrangement::Alone),
+                groups: Some(1),
+                bulk: Some(false),
+                ..Default::default()
+            },
+        );
+        let mut o = scene.objects[0].clone();
+        o.shape = Shape::Box;
+        o.size = [2.0, 1.2, 1.0];
+        o.pose = crate::camera::RigidTransform::from_parts(
+            &Matrix3::identity(),
+            &Vector3::new(0.0, 0.0, 0.5),
+        );
+        o.id = 1;
+        o.supported_by = None;
+        o.stack_level = 0;
+        scene.objects = vec![o];
+        for (k, mut e) in extra.into_iter().enumerate() {
+            e.id = 2 + k as u16;
+            scene.objects.push(e);
+        }
+        scene.gripper = Gripper {
+            kind: "two_jaw_grab".into(),
+            max_opening: 2.5,
+            jaw_width: 0.4,
+            finger_depth: 0.5,
+            jaw_thickness: Some(0.15),
+            capacity_m3: Some(10.0),
+        };
+        scene
+    }
+
+    /// A top-down pick closing along `axis` at (x, y), fingertips 0.5 m below the crate top.
+    fn pick(x: f64, y: f64, axis: [f64; 2], width: f64) -> Grasp {
+        let features = GraspFeatures {
+            grip_depth: 0.5,
+            opening_margin: 0.1,
+            ..Default::default()
+        };
+        Grasp {
+            rank: 0,
+            kind: GraspKind::Pick,
+            position: [x, y, 0.75],
+            orientation: [0.0, 0.0, 0.0, 1.0],
+            approach: [0.0, 0.0, -1.0],
+            closing_axis: [axis[0], axis[1], 0.0],
+            width,
+            confidence: 0.9,
+            object_id: 1,
+            pixel: [0, 0],
+            bite_volume_m3: None,
+            features,
+        }
+    }
+
+    #[test]
+    fn a_good_pick_across_the_short_side_passes() {
+        let v = judge(&crate_scene(vec![]), &pick(0.0, 0.0, [0.0, 1.0], 1.2));
+        assert!(v.success(), "{:?}", v.failed);
+        assert_eq!(v.pose_ok, Some(true));
+        // Across the long side is graspable too (2.0 m < 2.5 m max opening).
+        let v = judge(&crate_scene(vec![]), &pick(0.0, 0.0, [1.0, 0.0], 2.0));
+        assert!(v.success(), "{:?}", v.failed);
+    }
+
+    #[test]
+    fn nothing_under_the_centre_fails_no_object() {
+        let v = judge(&crate_scene(vec![]), &pick(5.0, 3.0, [0.0, 1.0], 1.2));
+        assert_eq!(v.failed, vec![Rule::NoObject]);
+    }
+
+    #[test]
+    fn a_diagonal_closing_axis_fails_axis() {
+        let a = std::f64::consts::FRAC_1_SQRT_2;
+        let v = judge(&crate_scene(vec![]), &pick(0.0, 0.0, [a, a], 2.2));
+        assert!(v.failed.contains(&Rule::Axis), "{:?}", v.failed);
+        assert_eq!(v.pose_ok, Some(false));
+    }
+
+    #[test]
+    fn too_narrow_an_opening_fails_width() {
+        let v = judge(&crate_scene(vec![]), &pick(0.0, 0.0, [0.0, 1.0], 0.8));
+        assert!(v.failed.contains(&Rule::Width), "{:?}", v.failed);
+    }
+
+    #[test]
+    fn an_off_centre_grasp_fails_stable() {
+        let v = judge(&crate_scene(vec![]), &pick(0.7, 0.0, [0.0, 1.0], 1.2));
+        assert!(v.failed.contains(&Rule::Stable), "{:?}", v.failed);
+        assert_eq!(v.pose_ok, Some(false));
+    }
+
+    #[test]
+    fn jaws_closing_above_the_top_fail_depth() {
+        let mut g = pick(0.0, 0.0, [0.0, 1.0], 1.2);
+        g.position[2] = 1.2; // tips at 0.95 m, the crate top is at 1.0 m
+        let v = judge(&crate_scene(vec![]), &g);
+        assert!(v.failed.contains(&Rule::Depth), "{:?}", v.failed);
+    }
+
+    #[test]
+    fn a_neighbour_in_the_jaws_path_fails_collision() {
+        let scene = crate_scene(vec![]);
+        let mut nb = scene.objects[0].clone();
+        nb.size = [2.0, 0.6, 1.0];
+        // Its face 0.05 m from the crate's: the 0.15 m jaw cannot pass.
+        nb.pose = crate::camera::RigidTransform::from_parts(
+            &Matrix3::identity(),
+            &Vector3::new(0.0, 0.95, 0.5),
+        );
+        let v = judge(
+            &crate_scene(vec![nb.clone()]),
+            &pick(0.0, 0.0, [0.0, 1.0], 1.2),
+        );
+        assert!(v.failed.contains(&Rule::Collision), "{:?}", v.failed);
+        // Closing along x instead keeps the jaws clear of it.
+        let v = judge(&crate_scene(vec![nb]), &pick(0.0, 0.0, [1.0, 0.0], 2.0));
+        assert!(v.success(), "{:?}", v.failed);
+    }
+
+    #[test]
+    fn jaws_outside_the_hatch_fail_collision() {
+        let mut scene = crate_scene(vec![]);
+        let s = scene.structure.as_mut().unwrap();
+        // The hatch edge runs through the crate's long side.
+        s.hatch.max[1] = 0.5;
+        let v = judge(&scene, &pick(0.0, 0.0, [0.0, 1.0], 1.2));
+        assert!(v.failed.contains(&Rule::Collision), "{:?}", v.failed);
+    }
+
+    fn bulk_scene() -> Scene {
+        generate_scene(
+            Scenario::Hold,
+            3,
+            0,
+            320,
+            240,
+            &SceneSpec {
+                bulk: Some(true),
+                ..Default::default()
+            },
+        )
+    }
+
+    fn dig(x: f64, y: f64, width: f64) -> Grasp {
+        Grasp {
+            kind: GraspKind::Dig,
+            ..pick(x, y, [1.0, 0.0], width)
+        }
+    }
+
+    #[test]
+    fn a_dig_into_the_heap_passes_and_one_outside_the_hatch_fails() {
+        let mut scene = bulk_scene();
+        // The 2.5 × 0.4 m test grab bites about 0.3 m³ at a cone's apex.
+        scene.gripper.capacity_m3 = Some(0.5);
+        let heap = scene.objects[0].heap.clone().unwrap();
+        let (x, y) = (heap.cones[0][0], heap.cones[0][1]);
+        let s = scene.structure.as_mut().unwrap();
+        s.hatch.min = [x - 5.0, y - 5.0];
+        s.hatch.max = [x + 5.0, y + 5.0];
+        let v = judge(&scene, &dig(x, y, 2.5));
+        assert!(v.success(), "{:?} bite {:?}", v.failed, v.bite_m3);
+        let v = judge(&scene, &dig(x + 4.5, y, 2.5));
+        assert!(v.failed.contains(&Rule::OutsideHatch), "{:?}", v.failed);
+    }
+
+    #[test]
+    fn a_dig_on_the_bare_floor_fails_bite() {
+        let mut scene = bulk_scene();
+        let heap = scene.objects[0].heap.as_mut().unwrap();
+        heap.cones.clear();
+        heap.ridges.clear();
+        heap.fill_level = 0.0;
+        let s = scene.structure.as_mut().unwrap();
+        s.hatch.min = [-5.0, -5.0];
+        s.hatch.max = [5.0, 5.0];
+        let v = judge(&scene, &dig(0.0, 0.0, 2.5));
+        assert_eq!(v.failed, vec![Rule::Bite], "bite {:?}", v.bite_m3);
+    }
+
+    #[test]
+    fn extent_of_a_lying_cylinder_is_its_diameter_across_and_length_along() {
+        let mut scene = crate_scene(vec![]);
+        let o = &mut scene.objects[0];
+        o.shape = Shape::Cylinder;
+        o.size = [1.0, 1.0, 3.0];
+        // Axis (local z) along world x.
+        o.pose = crate::camera::RigidTransform::from_parts(
+            &Matrix3::new(0.0, 0.0, 1.0, 0.0, 1.0, 0.0, -1.0, 0.0, 0.0),
+            &Vector3::new(0.0, 0.0, 0.5),
+        );
+        assert!((extent_along(o, &Vector3::y()) - 1.0).abs() < 1e-9);
+        assert!((extent_along(o, &Vector3::x()) - 3.0).abs() < 1e-9);
+    }
+}
