@@ -28,6 +28,10 @@ pub const YAW_SAMPLES: usize = 6;
 /// hold the object's own edge (the half-diagonal of a cell is 0.71).
 const BLIND_CELLS: f64 = 0.71;
 
+/// Largest correction of the height map's top by the top layer's plane fit, in
+/// noise sigmas: about the bias of an upper quantile of per-cell maxima.
+const MAX_TOP_CORRECTION_SIGMAS: f64 = 3.0;
+
 /// Steepest top surface still proposed for a pick, radians (30°).
 pub const MAX_TOP_TILT: f64 = std::f64::consts::FRAC_PI_6;
 
@@ -247,7 +251,14 @@ fn evaluate(
     let mid = 0.5 * (e[0] + e[1]);
     let centre = [f.centroid[0] + axis[0] * mid, f.centroid[1] + axis[1] * mid];
     let opening = (width + 2.0 * p.clearance).min(g.max_opening);
-    let z_top = ctx.floor.z_at(centre[0], centre[1]) + top_h as f64;
+    // The height map's top is an upper quantile of per-cell maxima, so sensor
+    // noise lifts it; the top layer's least-squares plane is unbiased. Closing
+    // height from the plane keeps the fingers' full depth on the load.
+    let z_top_map = ctx.floor.z_at(centre[0], centre[1]) + top_h as f64;
+    let z_top = f
+        .plane
+        .z_at(centre[0], centre[1])
+        .clamp(z_top_map - MAX_TOP_CORRECTION_SIGMAS * p.sigma, z_top_map);
     let (jt, jw, fd) = (g.jaw_thickness, g.jaw_width, g.finger_depth);
     let blind = BLIND_CELLS * cell;
     let vis = Visibility {

@@ -589,7 +589,11 @@ pub fn plan(req: &PlanRequest) -> PlanOutput {
     };
     let mut rejected = RejectCounts::default();
     let mut grasps = candidates::picks(&ctx, &mut rejected);
-    grasps.extend(dig::digs(&ctx, seg.objects.len() as u32, &mut rejected));
+    // A grab bite is only planned into a known hold: without the hatch opening
+    // it cannot be checked for the coaming, and a bench or deck has no bulk.
+    if ws.is_some() {
+        grasps.extend(dig::digs(&ctx, seg.objects.len() as u32, &mut rejected));
+    }
     out.diagnostics.rejected = rejected;
     grasps.sort_by(|a, b| {
         b.confidence

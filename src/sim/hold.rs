@@ -122,18 +122,32 @@ pub fn generate(
             _ => Arrangement::Mixed,
         };
     }
-    let gripper = Gripper {
-        kind: if rng.chance(0.5) {
-            "two_jaw_grab"
-        } else {
-            "tongs"
+    // Unit loads: tongs or a two-jaw grab. Bulk: a clamshell grab, sized as
+    // CARGO.md's 10–15 m³ grabs (open span 5–6 m, shells 2.5–3 m wide, bite
+    // 0.5–1.5 m). The same number of draws either way keeps the rest of the
+    // scene's random stream unchanged.
+    let two_jaw = rng.chance(0.5);
+    let (opening, jaw_width, finger_depth) = (rng.f64(), rng.f64(), rng.f64());
+    let capacity = rng.range(8.0, 16.0);
+    let lerp = |t: f64, lo: f64, hi: f64| lo + (hi - lo) * t;
+    let gripper = if bulk {
+        Gripper {
+            kind: "clamshell_grab".to_string(),
+            max_opening: lerp(opening, 5.0, 6.0),
+            jaw_width: lerp(jaw_width, 2.5, 3.0),
+            finger_depth: lerp(finger_depth, 0.5, 1.5),
+            jaw_thickness: Some(0.3),
+            capacity_m3: Some(capacity),
         }
-        .to_string(),
-        max_opening: rng.range(2.2, 3.0),
-        jaw_width: rng.range(0.25, 0.5),
-        finger_depth: rng.range(0.3, 0.6),
-        jaw_thickness: Some(0.15),
-        capacity_m3: Some(rng.range(8.0, 16.0)),
+    } else {
+        Gripper {
+            kind: if two_jaw { "two_jaw_grab" } else { "tongs" }.to_string(),
+            max_opening: lerp(opening, 2.2, 3.0),
+            jaw_width: lerp(jaw_width, 0.25, 0.5),
+            finger_depth: lerp(finger_depth, 0.3, 0.6),
+            jaw_thickness: Some(0.15),
+            capacity_m3: Some(capacity),
+        }
     };
     let (lights, imaging) = lighting::hold(rng, &structure);
     Scene {
