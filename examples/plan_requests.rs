@@ -1,6 +1,8 @@
 //! Writes the README's example requests from one simulated hold frame:
 //! `plan_request.json` (HTTP, CONTRACT.md's JSON) and `plan_request.grpc.json`
-//! (the protobuf JSON mapping grpcurl takes).
+//! (the protobuf JSON mapping grpcurl takes), and for multipart requests the
+//! frame's files `frame.jpg` and `depth.png` with `plan_request.multipart.json`
+//! (the same request without image data).
 //!
 //! cargo run --release --example plan_requests -- examples
 
@@ -59,8 +61,18 @@ fn main() -> anyhow::Result<()> {
         dir.join("plan_request.grpc.json"),
         serde_json::to_string_pretty(&grpc)? + "\n",
     )?;
+    let mut multipart = http.clone();
+    let fields = multipart.as_object_mut().expect("object");
+    fields.remove("rgb");
+    fields.remove("depth");
+    std::fs::write(
+        dir.join("plan_request.multipart.json"),
+        serde_json::to_string_pretty(&multipart)? + "\n",
+    )?;
+    std::fs::write(dir.join("frame.jpg"), &jpeg)?;
+    std::fs::write(dir.join("depth.png"), &png)?;
     println!(
-        "wrote {}/plan_request.json and plan_request.grpc.json",
+        "wrote {}/plan_request.json, plan_request.grpc.json, plan_request.multipart.json, frame.jpg, depth.png",
         dir.display()
     );
     Ok(())
