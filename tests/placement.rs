@@ -125,12 +125,14 @@ async fn rgb_and_sensor_fused_through_the_service() {
     assert!(rate >= 0.90, "{rate:.3}");
 }
 
-/// The issue's RGB-only bar (>= 80 %). The committed model (hold AbsRel 0.148,
-/// model/MODEL_CARD.md) reaches 35.4 % here, so this stays a real, runnable
-/// check (`cargo test --test placement -- --ignored`) rather than a weakened
-/// assertion, until the depth model improves.
+/// The issue's RGB-only bar (>= 80 %). With depth model 2.0 (hold AbsRel 0.048,
+/// model/MODEL_CARD.md) it reaches 35.4 % here: the prediction's low-frequency
+/// floor error (about 1 % of the range, 20 cm at 20 m) reads as loads to the
+/// planner, whose thresholds follow the local noise a sensor has. It stays a real,
+/// runnable check (`cargo test --test placement -- --ignored`) rather than a
+/// weakened assertion.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-#[ignore = "the depth model is not accurate enough yet: 35.4 % < 80 % (issue 3)"]
+#[ignore = "RGB-only placement is 35.4 % < 80 % (issue 4)"]
 async fn rgb_only_through_the_service() {
     let rate = placement_rate(true, false, "rgb").await;
     assert!(rate >= 0.80, "{rate:.3}");
