@@ -9,7 +9,7 @@
 #
 # Settings (environment): PROVIDER=cpu|cuda, THREADS (intra-op threads, default 2),
 # BATCH (max batch size, default 4), DELAY (max queue delay ms, default 0),
-# SPIN (ONNX Runtime intra-op spinning 0|1, default unset), SOAK_S (default 300),
+# SPIN (QUAYGRASP_ORT_SPINNING 0|1; unset: the build's default, off), SOAK_S (default 300),
 # OUT (default docs/perf), BATCHES (raw batch sweep, default "1,2,4,8").
 # Writes OUT/*.json, OUT/results.csv and OUT/*.png; prints every figure.
 set -euo pipefail
@@ -61,6 +61,13 @@ r = json.load(open(sys.argv[1])); b = int(sys.argv[2])
 print(next(x["throughput_rps"] for x in r["sweep"] if x["batch"] == b))
 PY
 RAW=$(cat "$OUT/raw_at_batch.txt")
+if [[ -n ${SPIN:-} ]]; then
+    # The ceiling with spinning on too (ONNX Runtime's own default): the service is compared with the better.
+    QUAYGRASP_ORT_SPINNING=1 $LT --target raw --provider "$PROVIDER" --intra-threads "$THREADS" \
+        --batch "$BATCH" $RUN --label "raw $PROVIDER t$THREADS spin on" \
+        --json "$OUT/raw_default_spin.json" --csv "$CSV"
+    RAW=$(python3 -c "import json,sys; print(max($RAW, json.load(open(sys.argv[1]))['throughput_rps']))" "$OUT/raw_default_spin.json")
+fi
 
 # 2. The service.
 target/release/quaygrasp serve --http-addr "$HTTP" --grpc-addr "$GRPC" \

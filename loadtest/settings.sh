@@ -21,13 +21,14 @@ LT=target/release/loadtest
 [[ -x $LT && -x target/release/quaygrasp ]] || { echo "build first: cargo build --release -p quaygrasp -p loadtest" >&2; exit 1; }
 
 # threads batch delay_ms spin(0|1|-) instances
-MATRIX=${1:-"2 4 0 - 1
+# (spin "-" leaves QUAYGRASP_ORT_SPINNING unset: the build's default, off.)
+MATRIX=${1:-"2 4 0 1 1
 2 4 0 0 1
-2 4 5 - 1
-2 1 0 - 1
-2 8 0 - 1
-1 4 0 - 1
-1 4 0 - 2"}
+2 4 5 1 1
+2 1 0 1 1
+2 8 0 1 1
+1 4 0 1 1
+1 4 0 1 2"}
 
 tp() { python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['throughput_rps'])" "$1"; }
 p50() { python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['latency_ms']['p50'])" "$1"; }

@@ -58,6 +58,46 @@ pub struct Measured {
     pub stable: bool,
     /// VmHWM (peak RSS) of the sampled process at the end, MiB.
     pub rss_hwm_mb: Option<f64>,
+    /// Who used the CPUs while measuring.
+    pub cpu: Option<CpuShare>,
+}
+
+/// Average cores busy over the measured period, by whom: a run is only a measurement
+/// of the service when `other` is near zero.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct CpuShare {
+    /// The whole machine.
+    pub machine: f64,
+    /// The sampled process (--pid: the server; raw: loadtest itself).
+    pub server: f64,
+    /// loadtest itself, when it is not the sampled process.
+    pub loadtest: f64,
+    /// Everything else: other work on the machine that the figures include.
+    pub other: f64,
+}
+
+/// CPU counters at one instant: (machine busy, sampled pid, loadtest), CPU-seconds.
+fn cpu_snapshot(pid: Option<u32>) -> Option<(f64, f64, f64)> {
+    let me = std::process::id();
+    let own = rss::cpu::process_s(me)?;
+    let server = match pid {
+        Some(p) if p != me => rss::cpu::process_s(p)?,
+        _ => 0.0,
+    };
+    Some((rss::cpu::machine_busy_s()?, server, own))
+}
+
+fn cpu_share(a: (f64, f64, f64), b: (f64, f64, f64), seconds: f64, pid: Option<u32>) -> CpuShare {
+    let r = |v: f64| (v / seconds.max(1e-9) * 100.0).round() / 100.0;
+    let (machine, server, own) = (b.0 - a.0, b.1 - a.1, b.2 - a.2);
+    let raw_self = pid == Some(std::process::id());
+    let (server, loadtest) = if raw_self { (own, 0.0) } else { (server, own) };
+    CpuShare {
+        machine: r(machine),
+        server: r(server),
+        loadtest: r(loadtest),
+        other: r((machine - server - loadtest).max(0.0)),
+    }
 }
 
 /// State every worker of one run shares.
@@ -489,6 +529,7 @@ pub async fn run_raw(
 /// three stable windows (unless `full`), the duration, or the request bound used up.
 async fn monitor(shared: &Shared, bounds: &Bounds) -> Measured {
     tokio::time::sleep_until(shared.measure_from).await;
+    let cpu_start = cpu_snapshot(bounds.pid);
     let mut windows: Vec<Window> = Vec::new();
     let mut stop_s;
     let mut k = 1u32;
@@ -519,6 +560,9 @@ async fn monitor(shared: &Shared, bounds: &Bounds) -> Measured {
         k += 1;
     }
     shared.stop.store(true, Ordering::Release);
+    let cpu = cpu_start
+        .zip(cpu_snapshot(bounds.pid))
+        .map(|(a, b)| cpu_share(a, b, stop_s, bounds.pid));
     let samples = shared.rec.between(0.0, stop_s + 1e-9);
     Measured {
         seconds: stop_s,
@@ -527,6 +571,7 @@ async fn monitor(shared: &Shared, bounds: &Bounds) -> Measured {
         stable: stable(&windows, STABILITY),
         windows,
         rss_hwm_mb: bounds.pid.and_then(|p| rss::read(p).map(|r| r.hwm_mb)),
+        cpu,
     }
 }
 

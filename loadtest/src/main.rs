@@ -248,6 +248,7 @@ fn result(
         windows: m.windows,
         server_ms: m.summary.server_ms,
         server,
+        cpu: m.cpu,
         ended_unix_s: std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
             .map(|d| d.as_secs())
@@ -276,6 +277,20 @@ fn print_run(r: &RunResult) {
         "{} {load}: {:.2} frames/s over {:.1} s, latency p50 {:.2} p90 {:.2} p99 {:.2} p99.9 {:.2} ms, {} ok, errors {:?}, stable {}{rss}",
         r.label, r.throughput_rps, r.duration_s, l.p50, l.p90, l.p99, l.p999, r.ok, r.errors, r.stable
     );
+    if let Some(c) = &r.cpu {
+        println!(
+            "  cores busy: server {:.2}, loadtest {:.2}, other {:.2} (machine {:.2}){}",
+            c.server,
+            c.loadtest,
+            c.other,
+            c.machine,
+            if c.other > 0.15 {
+                "  WARNING: other work on the machine"
+            } else {
+                ""
+            }
+        );
+    }
     if let Some(s) = &r.server_ms {
         println!("  server mean ms: {s:?}");
     }

@@ -285,17 +285,14 @@ pub fn render(series: &[Series], title: &str) -> RgbImage {
             c.square(px(r.throughput_rps), py(r.latency_ms.p99), 4, col);
             c.dot(px(r.throughput_rps), py(r.latency_ms.p50), 4, col);
         }
-        for r in runs.iter().filter(|r| r.target == "raw") {
+        for (k, r) in runs.iter().filter(|r| r.target == "raw").enumerate() {
             let x = px(r.throughput_rps);
             c.line((x, y0), (x, y1), col, 2, 6);
+            // Labels stacked up from the x axis, one row per ceiling, left of its line.
             let label = format!("RAW B={} {:.1}", r.batch.unwrap_or(0), r.throughput_rps);
-            c.text(
-                x - text_width(&label, 1) - 4,
-                y0 + 4 + 12 * i as i32,
-                &label,
-                1,
-                col,
-            );
+            let (tx, ty) = (x - text_width(&label, 1) - 4, y1 - 14 - 12 * (k + i) as i32);
+            c.rect(tx - 2, ty - 2, x - 3, ty + 8, Rgb([255, 255, 255]));
+            c.text(tx, ty, &label, 1, col);
         }
         // Legend, top right.
         let lx = x1 - 300;

@@ -87,6 +87,9 @@ pub struct RunResult {
     pub server_ms: Option<BTreeMap<String, f64>>,
     /// The server's model and batching settings (gRPC ModelInfo / GET /v1/model), or raw's session.
     pub server: Option<serde_json::Value>,
+    /// Average cores busy while measuring: the machine, the server, loadtest, and other work.
+    #[serde(default)]
+    pub cpu: Option<crate::drive::CpuShare>,
     /// When the run ended, seconds since the Unix epoch.
     pub ended_unix_s: u64,
 }
@@ -140,7 +143,7 @@ impl Report {
 }
 
 /// The CSV columns, in order.
-pub const CSV_HEADER: &str = "label,target,transport,mode,size,encoding,with_depth,concurrency,rate,batch,requests,ok,errors,duration_s,throughput_rps,p50_ms,p90_ms,p99_ms,p999_ms,mean_ms,stable,rss_peak_mb,rss_first_mb,rss_last_mb,rss_flat";
+pub const CSV_HEADER: &str = "label,target,transport,mode,size,encoding,with_depth,concurrency,rate,batch,requests,ok,errors,duration_s,throughput_rps,p50_ms,p90_ms,p99_ms,p999_ms,mean_ms,stable,rss_peak_mb,rss_first_mb,rss_last_mb,rss_flat,cpu_server,cpu_loadtest,cpu_other";
 
 /// One CSV row for a run (no quoting needed: labels have their commas replaced).
 pub fn csv_row(r: &RunResult) -> String {
@@ -172,6 +175,9 @@ pub fn csv_row(r: &RunResult) -> String {
         opt(rss.map(|x| x.first.to_string())),
         opt(rss.map(|x| x.last.to_string())),
         opt(rss.map(|x| x.flat_within_10pct.to_string())),
+        opt(r.cpu.map(|c| c.server.to_string())),
+        opt(r.cpu.map(|c| c.loadtest.to_string())),
+        opt(r.cpu.map(|c| c.other.to_string())),
     ]
     .join(",")
 }
@@ -229,6 +235,7 @@ pub(crate) mod tests {
             rss_mb: None,
             server_ms: None,
             server: None,
+            cpu: None,
             ended_unix_s: 0,
         }
     }

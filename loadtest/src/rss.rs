@@ -50,3 +50,61 @@ mod tests {
         assert!(r.rss_mb > 0.0 && r.hwm_mb >= r.rss_mb);
     }
 }
+
+/// CPU time, in seconds, from /proc: the whole machine's busy time and single processes'.
+pub mod cpu {
+    /// Clock ticks per second of /proc's counters (USER_HZ, 100 on Linux).
+    const TICKS: f64 = 100.0;
+
+    /// Busy CPU-seconds of the whole machine since boot (all but idle and iowait).
+    pub fn machine_busy_s() -> Option<f64> {
+        let text = std::fs::read_to_string("/proc/stat").ok()?;
+        machine_busy_from(&text)
+    }
+
+    /// [`machine_busy_s`] from a /proc/stat text.
+    pub fn machine_busy_from(stat: &str) -> Option<f64> {
+        let line = stat.lines().find(|l| l.starts_with("cpu "))?;
+        let v: Vec<f64> = line
+            .split_whitespace()
+            .skip(1)
+            .filter_map(|t| t.parse().ok())
+            .collect();
+        if v.len() < 8 {
+            return None;
+        }
+        // user nice system idle iowait irq softirq steal: busy = all but idle and iowait.
+        Some((v[0] + v[1] + v[2] + v[5] + v[6] + v[7]) / TICKS)
+    }
+
+    /// User + system CPU-seconds of process `pid` (all its threads).
+    pub fn process_s(pid: u32) -> Option<f64> {
+        let text = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+        process_from(&text)
+    }
+
+    /// [`process_s`] from a /proc/PID/stat text.
+    pub fn process_from(stat: &str) -> Option<f64> {
+        // The command name may hold spaces and parentheses: fields start after the last ')'.
+        let rest = &stat[stat.rfind(')')? + 2..];
+        let f: Vec<&str> = rest.split_whitespace().collect();
+        let utime: f64 = f.get(11)?.parse().ok()?;
+        let stime: f64 = f.get(12)?.parse().ok()?;
+        Some((utime + stime) / TICKS)
+    }
+
+    #[cfg(test)]
+    mod tests {
+        use super::*;
+
+        #[test]
+        fn parses_proc_stat_lines() {
+            let stat = "cpu  100 50 30 1000 20 5 5 10 0 0\ncpu0 50 25 15 500 10 2 3 5 0 0\n";
+            assert_eq!(machine_busy_from(stat), Some(2.0));
+            let p = "4242 (quay grasp (x)) S 1 2 3 4 5 6 7 8 9 10 250 50 0 0 20 0 9 0 100 200 300";
+            assert_eq!(process_from(p), Some(3.0));
+            assert!(process_s(std::process::id()).is_some());
+            assert!(machine_busy_s().unwrap() > 0.0);
+        }
+    }
+}
