@@ -86,6 +86,13 @@ pub async fn start(
     let http_task = tokio::spawn({
         let rx = rx.clone();
         async move {
+            // Replies are small and latency-bound: without TCP_NODELAY each waits on the
+            // client's delayed ACK (about 40 ms on Linux).
+            let http_listener = axum::serve::ListenerExt::tap_io(http_listener, |tcp| {
+                if let Err(e) = tcp.set_nodelay(true) {
+                    tracing::warn!(error = %e, "TCP_NODELAY not set");
+                }
+            });
             if let Err(e) = axum::serve(http_listener, app)
                 .with_graceful_shutdown(wait(rx))
                 .await
@@ -97,10 +104,14 @@ pub async fn start(
 
     let (health, health_service) = tonic_health::server::health_reporter();
     set_health(&health, false).await;
-    let reflection = tonic_reflection::server::Builder::configure()
-        .register_encoded_file_descriptor_set(pb::FILE_DESCRIPTOR_SET)
-        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
-        .build_v1()?;
+    let reflection = || {
+        tonic_reflection::server::Builder::configure()
+            .register_encoded_file_descriptor_set(pb::FILE_DESCRIPTOR_SET)
+            .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+    };
+    // Both reflection versions: grpcurl before 1.9 (and many tools) only speak v1alpha.
+    let reflection_v1alpha = reflection().build_v1alpha()?;
+    let reflection = reflection().build_v1()?;
     let planner = PlannerServer::new(GrpcApi {
         engine: Arc::clone(&engine),
     })
@@ -109,10 +120,13 @@ pub async fn start(
     let grpc_task = tokio::spawn({
         let rx = rx.clone();
         async move {
-            let incoming = tokio_stream::wrappers::TcpListenerStream::new(grpc_listener);
+            // tonic's own nodelay setting does not reach a listener it is handed.
+            let incoming =
+                tonic::transport::server::TcpIncoming::from(grpc_listener).with_nodelay(Some(true));
             let r = tonic::transport::Server::builder()
                 .add_service(health_service)
                 .add_service(reflection)
+                .add_service(reflection_v1alpha)
                 .add_service(planner)
                 .serve_with_incoming_shutdown(incoming, wait(rx))
                 .await;

@@ -366,7 +366,11 @@ fn scenes_stay_in_the_documented_ranges() {
         let tilt = (-cam.camera_to_world.rotation[2][2]).acos().to_degrees();
         assert!(tilt <= 25.0 + 1e-9, "tilt {tilt}°");
         assert!(cam.camera_to_world.orthonormality_error() < 1e-9);
-        assert!((2.0..=3.0).contains(&s.gripper.max_opening));
+        // Unit loads: tongs or a two-jaw grab; bulk: a 5–6 m clamshell grab (CARGO.md).
+        let bulk = s.objects.iter().any(|o| o.heap.is_some());
+        let opening = if bulk { 5.0..=6.0 } else { 2.0..=3.0 };
+        assert!(opening.contains(&s.gripper.max_opening), "{:?}", s.gripper);
+        assert_eq!(s.gripper.kind == "clamshell_grab", bulk);
         assert!(st.hatch.min[0] > st.hold.min[0] && st.hatch.max[1] < st.hold.max[1]);
         for o in &s.objects {
             classes.insert(o.class.clone());
