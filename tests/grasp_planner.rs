@@ -17,9 +17,10 @@
 
 mod common;
 
-use common::judge::{has_reachable_load, on_real_object, picked_object, true_width};
+use common::judge::{on_real_object, picked_object, true_width};
 use nalgebra::{Point3, Vector3};
 use quaygrasp::camera::{CameraModel, RigidTransform};
+use quaygrasp::eval::has_reachable_load;
 use quaygrasp::grasp::collision::{sweep, JawBox};
 use quaygrasp::grasp::fit::{fit_plane, pca_xy, rotate, tool_quaternion, Moments};
 use quaygrasp::grasp::heightmap::{HeightMap, Rect};

@@ -4,8 +4,9 @@
 
 mod common;
 
-use common::judge::{has_reachable_load, on_real_object};
+use common::judge::on_real_object;
 use quaygrasp::batcher::{BatchConfig, Batcher};
+use quaygrasp::eval::has_reachable_load;
 use quaygrasp::frame::EncodedImage;
 use quaygrasp::grasp::{GripperSpec, Workspace};
 use quaygrasp::service::{Engine, EngineConfig, RawCamera, RawPlanRequest};

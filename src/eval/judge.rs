@@ -244,6 +244,24 @@ struct Jaws {
 }
 
 impl Jaws {
+    /// The jaws of `gripper` placed as grasp `g` commands (closing axis made horizontal).
+    fn of(g: &Grasp, gripper: &Gripper) -> Self {
+        let axis = horizontal(Vector3::from(g.closing_axis)).unwrap_or_else(Vector3::x);
+        Self {
+            centre: [g.position[0], g.position[1]],
+            axis: [axis.x, axis.y],
+            thickness: gripper.jaw_thickness.unwrap_or(0.1),
+            width: gripper.jaw_width,
+        }
+    }
+
+    /// Whether every jaw corner at `half_gap` lies inside the hatch opening.
+    fn inside_hatch(&self, half_gap: f64, hatch: &crate::sim::scene::Hatch) -> bool {
+        self.corners(half_gap)
+            .iter()
+            .all(|c| (0..2).all(|i| c[i] >= hatch.min[i] && c[i] <= hatch.max[i]))
+    }
+
     /// Sample points of both jaws with inner faces at `half_gap`, between `z0` and `z1`.
     fn points(&self, half_gap: f64, z0: f64, z1: f64, out: &mut Vec<Point3<f64>>) {
         let [ax, ay] = self.axis;
@@ -370,13 +388,7 @@ fn collides(
     extent: f64,
     opening: f64,
 ) -> bool {
-    let axis = horizontal(Vector3::from(g.closing_axis)).unwrap_or_else(Vector3::x);
-    let jaws = Jaws {
-        centre: [g.position[0], g.position[1]],
-        axis: [axis.x, axis.y],
-        thickness: gripper.jaw_thickness.unwrap_or(0.1),
-        width: gripper.jaw_width,
-    };
+    let jaws = Jaws::of(g, gripper);
     let floor_z = scene
         .structure
         .as_ref()
@@ -390,9 +402,7 @@ fn collides(
     if let Some(s) = &scene.structure {
         // Below the coaming top the jaws must be inside the hatch opening (which
         // lies inside the hold's walls).
-        let inside =
-            |c: &[f64; 2]| (0..2).all(|i| c[i] >= s.hatch.min[i] && c[i] <= s.hatch.max[i]);
-        if z_tip < s.hatch.z && !jaws.corners(opening / 2.0).iter().all(inside) {
+        if z_tip < s.hatch.z && !jaws.inside_hatch(opening / 2.0, &s.hatch) {
             return true;
         }
     }
@@ -468,18 +478,10 @@ fn pose_ok(target: &SceneObject, g: &Grasp, profile: &[f64]) -> bool {
 fn judge_dig(scene: &Scene, g: &Grasp) -> Verdict {
     let mut failed = Vec::new();
     let gripper = &scene.gripper;
-    let axis = horizontal(Vector3::from(g.closing_axis)).unwrap_or_else(Vector3::x);
-    let jaws = Jaws {
-        centre: [g.position[0], g.position[1]],
-        axis: [axis.x, axis.y],
-        thickness: gripper.jaw_thickness.unwrap_or(0.1),
-        width: gripper.jaw_width,
-    };
+    let jaws = Jaws::of(g, gripper);
     let half_open = g.width / 2.0;
     if let Some(s) = &scene.structure {
-        let inside =
-            |c: &[f64; 2]| (0..2).all(|i| c[i] >= s.hatch.min[i] && c[i] <= s.hatch.max[i]);
-        if !jaws.corners(half_open).iter().all(inside) {
+        if !jaws.inside_hatch(half_open, &s.hatch) {
             failed.push(Rule::OutsideHatch);
         }
     }

@@ -144,10 +144,10 @@ fn arrangement_name(a: Arrangement) -> &'static str {
 
 /// Whether a crane could pick something: a load with nothing on it whose
 /// footprint lies inside the hatch opening (it cannot reach under the deck),
-/// or bulk. Scenes without one are redrawn, not counted.
+/// or bulk; a bench always qualifies. Scenes without one are redrawn, not counted.
 pub fn has_reachable_load(scene: &sim::scene::Scene) -> bool {
     let Some(st) = scene.structure.as_ref() else {
-        return !scene.objects.is_empty();
+        return true;
     };
     scene.objects.iter().any(|o| {
         if o.heap.is_some() {

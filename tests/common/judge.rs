@@ -131,31 +131,3 @@ pub fn true_width(o: &quaygrasp::sim::scene::SceneObject, axis: [f64; 3]) -> Opt
         _ => None,
     }
 }
-
-/// Whether some load can be picked at all: nothing rests on it and its
-/// footprint lies inside the hatch opening (a crane cannot reach under the
-/// deck). Bulk frames always qualify.
-pub fn has_reachable_load(scene: &Scene) -> bool {
-    let Some(st) = scene.structure.as_ref() else {
-        return true;
-    };
-    scene.objects.iter().any(|o| {
-        if o.heap.is_some() {
-            return true;
-        }
-        if scene.objects.iter().any(|q| q.supported_by == Some(o.id)) {
-            return false;
-        }
-        let r = o.pose.rotation_matrix();
-        let t = o.pose.translation_vector();
-        (0..8).all(|c| {
-            let local = Vector3::new(
-                if c & 1 == 0 { -0.5 } else { 0.5 } * o.size[0],
-                if c & 2 == 0 { -0.5 } else { 0.5 } * o.size[1],
-                if c & 4 == 0 { -0.5 } else { 0.5 } * o.size[2],
-            );
-            let p = r * local + t;
-            (0..2).all(|i| p[i] > st.hatch.min[i] && p[i] < st.hatch.max[i])
-        })
-    })
-}
