@@ -16,6 +16,7 @@ pub const GRASPS_RETURNED: &str = "quaygrasp_grasps_returned_total";
 pub const GRASP_CONFIDENCE: &str = "quaygrasp_grasp_confidence";
 pub const REJECTED: &str = "quaygrasp_rejected_total";
 pub const READY: &str = "quaygrasp_ready";
+pub const PRIOR_CACHE: &str = "quaygrasp_prior_cache_total";
 
 static PROMETHEUS: OnceLock<PrometheusHandle> = OnceLock::new();
 
@@ -81,6 +82,10 @@ fn describe() {
     metrics::describe_histogram!(GRASP_CONFIDENCE, "Confidence of returned grasps.");
     metrics::describe_counter!(REJECTED, "Requests refused or dropped, by reason.");
     metrics::describe_gauge!(READY, "1 when the service reports ready.");
+    metrics::describe_counter!(
+        PRIOR_CACHE,
+        "Structure-prior lookups, by result (hit: reused; miss: ray-cast for this frame)."
+    );
 }
 
 pub fn queue_depth(n: usize) {
@@ -96,6 +101,14 @@ pub fn model_execution(batch: usize, took: Duration) {
 
 pub fn stage(name: &'static str, took: Duration) {
     metrics::histogram!(STAGE_DURATION, "stage" => name).record(took.as_secs_f64());
+}
+
+pub fn prior_cache(outcome: crate::depth::CacheOutcome) {
+    let result = match outcome {
+        crate::depth::CacheOutcome::Hit => "hit",
+        crate::depth::CacheOutcome::Miss => "miss",
+    };
+    metrics::counter!(PRIOR_CACHE, "result" => result).increment(1);
 }
 
 pub fn rejected(reason: &'static str) {

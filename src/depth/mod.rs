@@ -28,8 +28,8 @@ use ndarray::Array4;
 use serde::Serialize;
 
 pub use ort_backend::{OrtBackend, OrtConfig};
-pub use preprocess::{postprocess, preprocess, Frame, FrameMeta, ModelInput};
-pub use prior::StructurePrior;
+pub use preprocess::{postprocess, preprocess, Frame, FrameMeta, ModelInput, PriorInput};
+pub use prior::{CacheOutcome, PriorCache, StructurePrior};
 
 /// Name of the model's RGB input.
 pub const RGB_INPUT: &str = "rgb";

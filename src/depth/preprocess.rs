@@ -13,7 +13,7 @@
 //! - the output `depth_norm` times h = camera z − plane z is metric Z, resampled
 //!   bilinearly back to the frame's resolution.
 
-use image::{imageops, RgbImage};
+use image::RgbImage;
 use ndarray::{Array4, ArrayView4};
 
 use super::prior::StructurePrior;
@@ -41,9 +41,20 @@ pub struct Frame<'a> {
     pub camera_to_world: RigidTransform,
     /// World z of the reference plane (hold floor / tank top, or bench table top).
     pub plane_z: f64,
-    /// The empty hold, when the request describes it and the model takes a structure
-    /// prior; otherwise the prior is the reference plane alone.
-    pub structure: Option<&'a StructurePrior>,
+    /// Where the model's prior comes from.
+    pub prior: PriorInput<'a>,
+}
+
+/// The model's prior for one frame.
+#[derive(Debug, Clone, Copy)]
+pub enum PriorInput<'a> {
+    /// The reference plane alone (no workspace, or a model without a structure prior).
+    Plane,
+    /// The empty hold, traced while preprocessing.
+    Structure(&'a StructurePrior),
+    /// The empty hold, already traced at the model's resolution (row-major), e.g. by a
+    /// [`super::PriorCache`].
+    Traced(&'a [f32]),
 }
 
 impl<'a> Frame<'a> {
@@ -66,7 +77,7 @@ impl<'a> Frame<'a> {
             intrinsics: camera.intrinsics(),
             camera_to_world: camera.camera_to_world,
             plane_z,
-            structure: None,
+            prior: PriorInput::Plane,
         })
     }
 
@@ -74,7 +85,15 @@ impl<'a> Frame<'a> {
     /// the reference plane.
     pub fn with_structure(mut self, structure: &'a StructurePrior) -> Self {
         self.plane_z = structure.floor_z();
-        self.structure = Some(structure);
+        self.prior = PriorInput::Structure(structure);
+        self
+    }
+
+    /// The same frame with a structure prior traced beforehand at the model's
+    /// resolution for a hold whose tank top is at `floor_z`.
+    pub fn with_traced_prior(mut self, floor_z: f64, traced: &'a [f32]) -> Self {
+        self.plane_z = floor_z;
+        self.prior = PriorInput::Traced(traced);
         self
     }
 
@@ -194,19 +213,32 @@ pub fn preprocess(frames: &[Frame<'_>], input_size: (u32, u32)) -> Result<ModelI
         for (n, frame) in frames.iter().enumerate() {
             let h = frame.validate(n)?;
             let own = frame.rgb.dimensions();
-            let resized;
-            let img = if own == input_size {
-                frame.rgb
+            let planes = &mut rgb_data[n * 3 * plane..(n + 1) * 3 * plane];
+            if own == input_size {
+                fill_rgb_nchw(frame.rgb, planes);
             } else {
-                resized = imageops::resize(frame.rgb, mw, mh, imageops::FilterType::Triangle);
-                &resized
-            };
-            fill_rgb_nchw(img, &mut rgb_data[n * 3 * plane..(n + 1) * 3 * plane]);
+                // Straight into the tensor: no resized 8-bit image in between.
+                resample_rgb_nchw(frame.rgb, input_size, planes);
+            }
             let k = frame.intrinsics.rescaled(own, input_size);
             let out = &mut prior_data[n * plane..(n + 1) * plane];
-            match frame.structure {
-                Some(structure) => structure.fill(&k, &frame.camera_to_world, input_size, out),
-                None => fill_plane_prior(&k, &frame.camera_to_world, input_size, out),
+            match frame.prior {
+                PriorInput::Structure(structure) => {
+                    structure.fill(&k, &frame.camera_to_world, input_size, out)
+                }
+                PriorInput::Traced(traced) if traced.len() == out.len() => {
+                    out.copy_from_slice(traced)
+                }
+                PriorInput::Traced(traced) => {
+                    return Err(DepthError::InvalidFrame {
+                        index: n,
+                        reason: format!(
+                            "traced prior has {} values, the model takes {mw}x{mh}",
+                            traced.len()
+                        ),
+                    })
+                }
+                PriorInput::Plane => fill_plane_prior(&k, &frame.camera_to_world, input_size, out),
             }
             metas.push(FrameMeta {
                 width: own.0,
@@ -234,6 +266,124 @@ fn fill_rgb_nchw(img: &RgbImage, out: &mut [f32]) {
     }
 }
 
+/// The taps of one resampling axis, padded to the same count for every output sample
+/// so the inner loops have a fixed length.
+struct Taps {
+    /// Taps per output sample.
+    n: usize,
+    /// First source index of each output sample.
+    starts: Vec<usize>,
+    /// `n` weights per output sample, zero where padded.
+    weights: Vec<f32>,
+}
+
+/// The taps of `image`'s triangle filter (`imageops::resize` with `FilterType::Triangle`,
+/// the convention above) from `src_len` samples to `dst_len`: output centre at
+/// (i + ½)·ratio, support widened by the ratio when shrinking, weights normalised, and
+/// scaled by `gain`.
+fn triangle_taps(src_len: u32, dst_len: u32, gain: f32) -> Taps {
+    let ratio = src_len as f32 / dst_len as f32;
+    let sratio = ratio.max(1.0);
+    let support = sratio;
+    let spans: Vec<(usize, Vec<f32>)> = (0..dst_len)
+        .map(|i| {
+            let centre = (i as f32 + 0.5) * ratio;
+            let left = ((centre - support).floor() as i64).clamp(0, i64::from(src_len) - 1);
+            let right = ((centre + support).ceil() as i64).clamp(left + 1, i64::from(src_len));
+            let mut weights: Vec<f32> = (left..right)
+                .map(|x| (1.0 - ((x as f32 - (centre - 0.5)) / sratio).abs()).max(0.0))
+                .collect();
+            let sum: f32 = weights.iter().sum();
+            weights.iter_mut().for_each(|w| *w *= gain / sum);
+            (left as usize, weights)
+        })
+        .collect();
+    let n = spans.iter().map(|(_, w)| w.len()).max().unwrap_or(1);
+    let mut taps = Taps {
+        n,
+        starts: Vec::with_capacity(spans.len()),
+        weights: Vec::with_capacity(spans.len() * n),
+    };
+    for (left, w) in spans {
+        // Pad at the end, or, where that would run past the source, at the front.
+        let start = left.min(src_len as usize - n.min(src_len as usize));
+        let lead = left - start;
+        taps.starts.push(start);
+        taps.weights.extend((0..lead).map(|_| 0.0));
+        taps.weights.extend_from_slice(&w);
+        taps.weights.extend((lead + w.len()..n).map(|_| 0.0));
+    }
+    taps
+}
+
+/// Resamples `img` to `size` with the triangle filter and writes planar CHW floats
+/// (value / 255) into `out`, in one pass and without an intermediate image: per
+/// output row, a vertical pass over whole source rows (contiguous, vectorised) into
+/// one f32 row, then the horizontal taps from that row into the three planes.
+/// Equals `imageops::resize` + [`fill_rgb_nchw`] up to that function's rounding to
+/// 8 bits (≤ ½ / 255).
+fn resample_rgb_nchw(img: &RgbImage, size: (u32, u32), out: &mut [f32]) {
+    let (sw, sh) = img.dimensions();
+    let rows = triangle_taps(sh, size.1, 1.0 / 255.0);
+    let cols = triangle_taps(sw, size.0, 1.0);
+    // The common tap counts get fixed-length loops (2:1 shrinking has 4 taps).
+    match (rows.n, cols.n) {
+        (4, 4) => resample::<4, 4>(img, &rows, &cols, size, out),
+        (2, 2) => resample::<2, 2>(img, &rows, &cols, size, out),
+        (3, 3) => resample::<3, 3>(img, &rows, &cols, size, out),
+        (5, 5) => resample::<5, 5>(img, &rows, &cols, size, out),
+        (6, 6) => resample::<6, 6>(img, &rows, &cols, size, out),
+        _ => resample::<0, 0>(img, &rows, &cols, size, out),
+    }
+}
+
+/// [`resample_rgb_nchw`] with `R` row and `C` column taps known at compile time
+/// (0: use the run-time counts).
+fn resample<const R: usize, const C: usize>(
+    img: &RgbImage,
+    rows: &Taps,
+    cols: &Taps,
+    size: (u32, u32),
+    out: &mut [f32],
+) {
+    let nr = if R == 0 { rows.n } else { R };
+    let nc = if C == 0 { cols.n } else { C };
+    let (dw, dh) = (size.0 as usize, size.1 as usize);
+    let plane = dw * dh;
+    let src = img.as_raw();
+    let stride = img.width() as usize * 3;
+    let mut row = vec![0f32; stride];
+    let (r_plane, rest) = out.split_at_mut(plane);
+    let (g_plane, b_plane) = rest.split_at_mut(plane);
+    for y in 0..dh {
+        let first = rows.starts[y];
+        let weights = &rows.weights[y * nr..(y + 1) * nr];
+        let lines = &src[first * stride..(first + nr) * stride];
+        for (j, acc) in row.iter_mut().enumerate() {
+            let mut sum = 0.0;
+            for (k, &w) in weights.iter().enumerate() {
+                sum += w * f32::from(lines[k * stride + j]);
+            }
+            *acc = sum;
+        }
+        let base = y * dw;
+        for x in 0..dw {
+            let first = cols.starts[x] * 3;
+            let weights = &cols.weights[x * nc..(x + 1) * nc];
+            let px = &row[first..first + nc * 3];
+            let (mut r, mut g, mut b) = (0f32, 0f32, 0f32);
+            for (k, &w) in weights.iter().enumerate() {
+                r += w * px[3 * k];
+                g += w * px[3 * k + 1];
+                b += w * px[3 * k + 2];
+            }
+            r_plane[base + x] = r;
+            g_plane[base + x] = g;
+            b_plane[base + x] = b;
+        }
+    }
+}
+
 /// The plane prior for one frame at model resolution, row-major into `out`.
 pub fn fill_plane_prior(
     k: &Intrinsics,
@@ -242,11 +392,11 @@ pub fn fill_plane_prior(
     out: &mut [f32],
 ) {
     let r2 = camera_to_world.rotation[2];
-    let (w, _) = size;
-    for (i, value) in out.iter_mut().enumerate() {
-        let u = (i % w as usize) as f64;
-        let v = (i / w as usize) as f64;
-        *value = plane_prior_at(k, r2, u, v) as f32;
+    // Row by row: no index division per pixel, and the inner loop vectorises.
+    for (v, row) in out.chunks_exact_mut(size.0 as usize).enumerate() {
+        for (u, value) in row.iter_mut().enumerate() {
+            *value = plane_prior_at(k, r2, u as f64, v as f64) as f32;
+        }
     }
 }
 
@@ -370,6 +520,44 @@ mod tests {
     }
 
     #[test]
+    fn fused_resample_matches_image_resize_then_normalise() {
+        // Shrinking by 2 (the 640x480 case), by a non-integer ratio, by 4 and 2.25,
+        // and enlarging: within image's own rounding of its 8-bit output.
+        for (from, to) in [
+            ((640, 480), (320, 240)),
+            ((500, 375), (320, 240)),
+            ((1280, 960), (320, 240)),
+            ((720, 540), (320, 240)),
+            ((200, 150), (320, 240)),
+            ((7, 3), (4, 5)),
+        ] {
+            let img = RgbImage::from_fn(from.0, from.1, |x, y| {
+                Rgb([
+                    (x * 37 + y * 11) as u8,
+                    (x ^ y) as u8,
+                    ((x * y) % 251) as u8,
+                ])
+            });
+            let plane = (to.0 * to.1) as usize;
+            let mut fused = vec![0f32; 3 * plane];
+            resample_rgb_nchw(&img, to, &mut fused);
+            let reference =
+                image::imageops::resize(&img, to.0, to.1, image::imageops::FilterType::Triangle);
+            let mut expected = vec![0f32; 3 * plane];
+            fill_rgb_nchw(&reference, &mut expected);
+            let worst = fused
+                .iter()
+                .zip(&expected)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0f32, f32::max);
+            assert!(
+                worst <= 0.51 / 255.0,
+                "{from:?} -> {to:?}: max diff {worst}"
+            );
+        }
+    }
+
+    #[test]
     fn prior_is_one_straight_down_at_the_principal_point() {
         let cam = camera(320, 240);
         let r2 = cam.camera_to_world.rotation[2];
@@ -477,9 +665,9 @@ mod tests {
             assert!((f64::from(expect) - full).abs() < 1e-6);
         }
         // A uniform image stays uniform through the resize.
-        assert_eq!(batch.rgb[[0, 0, 7, 9]], 1.0);
-        assert_eq!(batch.rgb[[0, 1, 7, 9]], 0.0);
-        assert_eq!(batch.rgb[[0, 2, 7, 9]], 0.2);
+        for (c, value) in [(0, 1.0), (1, 0.0), (2, 0.2)] {
+            assert!((batch.rgb[[0, c, 7, 9]] - value).abs() < 1e-6);
+        }
         assert_eq!(batch.frames[0].width, 640);
     }
 

@@ -10,6 +10,9 @@
 //!
 //! Training computes the same prior with `quaygrasp prior`, so the two cannot drift.
 
+use std::collections::VecDeque;
+use std::sync::{Arc, Mutex};
+
 use nalgebra::Point3;
 use rayon::prelude::*;
 
@@ -107,6 +110,121 @@ impl StructurePrior {
     }
 }
 
+/// Recently traced priors, keyed by everything the trace depends on, so a camera that
+/// holds still (a fixed hatch camera, a crane waiting over a hold) pays the ray casting
+/// (about 5 ms a 320×240 frame on two cores) once instead of on every frame.
+///
+/// The key is exact (the bits of every input), so a moved camera or a different hold
+/// is a miss and never gets a stale prior.
+#[derive(Debug)]
+pub struct PriorCache {
+    /// Most entries kept; the least recently used goes first.
+    capacity: usize,
+    /// Most recently used last.
+    entries: Mutex<VecDeque<(PriorKey, Arc<[f32]>)>>,
+}
+
+/// The bits of the workspace, intrinsics, pose and size a prior was traced for.
+#[derive(Debug, Clone, PartialEq, Eq)]
+struct PriorKey(Vec<u64>);
+
+impl PriorKey {
+    fn new(
+        workspace: &Workspace,
+        k: &Intrinsics,
+        camera_to_world: &RigidTransform,
+        size: (u32, u32),
+    ) -> Self {
+        let ws = workspace
+            .hold_min
+            .iter()
+            .chain(&workspace.hold_max)
+            .chain(&workspace.hatch_min)
+            .chain(&workspace.hatch_max)
+            .chain([&workspace.hatch_z]);
+        let pose = camera_to_world
+            .rotation
+            .iter()
+            .flatten()
+            .chain(&camera_to_world.translation);
+        let bits = ws
+            .chain(pose)
+            .chain([&k.fx, &k.fy, &k.cx, &k.cy])
+            .map(|x| x.to_bits())
+            .chain([u64::from(size.0), u64::from(size.1)])
+            .collect();
+        Self(bits)
+    }
+}
+
+/// Whether [`PriorCache::get_or_trace`] found the prior or traced it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CacheOutcome {
+    Hit,
+    Miss,
+}
+
+impl PriorCache {
+    /// A cache of at most `capacity` priors (each 4 bytes a model pixel: 300 KiB at
+    /// 320×240); 0 disables it.
+    pub fn new(capacity: usize) -> Self {
+        Self {
+            capacity,
+            entries: Mutex::new(VecDeque::with_capacity(capacity)),
+        }
+    }
+
+    /// The prior of `workspace` for a camera with intrinsics `k` (already at `size`)
+    /// at `camera_to_world`, from the cache or traced now (outside the lock, so
+    /// concurrent misses trace in parallel).
+    pub fn get_or_trace(
+        &self,
+        workspace: &Workspace,
+        k: &Intrinsics,
+        camera_to_world: &RigidTransform,
+        size: (u32, u32),
+    ) -> (Arc<[f32]>, CacheOutcome) {
+        let key = PriorKey::new(workspace, k, camera_to_world, size);
+        {
+            let mut entries = self.lock();
+            if let Some(i) = entries.iter().position(|(k, _)| *k == key) {
+                let entry = entries.remove(i).expect("index from position");
+                let map = entry.1.clone();
+                entries.push_back(entry);
+                return (map, CacheOutcome::Hit);
+            }
+        }
+        let mut map = vec![0f32; size.0 as usize * size.1 as usize];
+        StructurePrior::new(workspace).fill(k, camera_to_world, size, &mut map);
+        let map: Arc<[f32]> = map.into();
+        if self.capacity > 0 {
+            let mut entries = self.lock();
+            if !entries.iter().any(|(k, _)| *k == key) {
+                if entries.len() >= self.capacity {
+                    entries.pop_front();
+                }
+                entries.push_back((key, map.clone()));
+            }
+        }
+        (map, CacheOutcome::Miss)
+    }
+
+    /// Priors held now.
+    pub fn len(&self) -> usize {
+        self.lock().len()
+    }
+
+    /// True when nothing is cached.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, VecDeque<(PriorKey, Arc<[f32]>)>> {
+        // The entries stay consistent even if a holder panicked: every update is one call.
+        self.entries.lock().unwrap_or_else(|e| e.into_inner())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -174,6 +292,51 @@ mod tests {
         assert!(
             edge < 0.999,
             "the ±x walls end the rays before the floor ({edge})"
+        );
+    }
+    #[test]
+    fn cache_returns_the_traced_prior_and_misses_when_anything_moves() {
+        let cache = PriorCache::new(2);
+        let (ws, size) = (workspace(), (80, 60));
+        let k = k().rescaled((320, 240), size);
+        let pose = looking_down(25.0);
+        let (first, outcome) = cache.get_or_trace(&ws, &k, &pose, size);
+        assert_eq!(outcome, CacheOutcome::Miss);
+        let mut traced = vec![0f32; 80 * 60];
+        StructurePrior::new(&ws).fill(&k, &pose, size, &mut traced);
+        assert_eq!(&first[..], &traced[..]);
+        let (again, outcome) = cache.get_or_trace(&ws, &k, &pose, size);
+        assert_eq!(outcome, CacheOutcome::Hit);
+        assert!(Arc::ptr_eq(&first, &again));
+        // A camera 1 mm higher, another hatch, other intrinsics: all misses.
+        let moved = looking_down(25.001);
+        assert_eq!(
+            cache.get_or_trace(&ws, &k, &moved, size).1,
+            CacheOutcome::Miss
+        );
+        let mut other = ws;
+        other.hatch_max[0] = 7.5;
+        assert_eq!(
+            cache.get_or_trace(&other, &k, &pose, size).1,
+            CacheOutcome::Miss
+        );
+        // Capacity 2: the first entry (least recently used) is gone now.
+        assert_eq!(cache.len(), 2);
+        assert_eq!(
+            cache.get_or_trace(&ws, &k, &pose, size).1,
+            CacheOutcome::Miss
+        );
+        let k2 = Intrinsics {
+            fx: k.fx * 1.01,
+            ..k
+        };
+        assert_eq!(
+            cache.get_or_trace(&ws, &k2, &pose, size).1,
+            CacheOutcome::Miss
+        );
+        assert_eq!(
+            PriorCache::new(0).get_or_trace(&ws, &k, &pose, size).1,
+            CacheOutcome::Miss
         );
     }
 }

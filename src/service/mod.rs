@@ -116,7 +116,13 @@ pub struct Engine {
     warmed: AtomicBool,
     /// Requests inside `plan`, for a bounded drain.
     in_flight: AtomicUsize,
+    /// Structure priors of recent (workspace, camera) pairs: tracing one costs more
+    /// than the rest of a frame's preprocessing.
+    priors: Arc<depth::PriorCache>,
 }
+
+/// Structure priors kept: a few cameras over a few holds (300 KiB each at 320×240).
+const PRIOR_CACHE_ENTRIES: usize = 16;
 
 /// Counts a request in flight for as long as it lives.
 struct InFlight<'a>(&'a AtomicUsize);
@@ -158,6 +164,7 @@ impl Engine {
             batcher,
             model,
             draining: AtomicBool::new(false),
+            priors: Arc::new(depth::PriorCache::new(PRIOR_CACHE_ENTRIES)),
             warmed: AtomicBool::new(false),
             in_flight: AtomicUsize::new(0),
         }
@@ -288,23 +295,23 @@ impl Engine {
         let default_grasps = self.config.default_max_grasps;
         let input_size = self.model.input_size;
         let structure_prior = self.model.structure_prior;
+        let priors = self.priors.clone();
         let (decoded, prepared) = blocking(move || {
             let d = request::validate(raw, &limits, default_grasps)?;
-            // The empty hold as the model's prior, when the request describes it and the
-            // model was trained for it.
-            let structure = d
-                .workspace
-                .as_ref()
-                .filter(|_| structure_prior)
-                .map(depth::StructurePrior::new);
             let prepared = match &d.rgb {
-                Some(rgb) => Some(prepare(
-                    rgb,
-                    &d.camera,
-                    d.floor_z,
-                    structure.as_ref(),
-                    input_size,
-                )?),
+                Some(rgb) => {
+                    // The empty hold as the model's prior, when the request describes it
+                    // and the model was trained for it.
+                    let traced = d.workspace.as_ref().filter(|_| structure_prior).map(|ws| {
+                        let k = d.camera.intrinsics().rescaled(rgb.dimensions(), input_size);
+                        let (map, outcome) =
+                            priors.get_or_trace(ws, &k, &d.camera.camera_to_world, input_size);
+                        telemetry::prior_cache(outcome);
+                        (ws.hold_min[2], map)
+                    });
+                    let traced = traced.as_ref().map(|(z, map)| (*z, &map[..]));
+                    Some(prepare(rgb, &d.camera, d.floor_z, traced, input_size)?)
+                }
                 None => None,
             };
             Ok::<_, ServiceError>((d, prepared))
@@ -367,18 +374,19 @@ pub struct Planned {
     pub depth: DepthImage,
 }
 
-/// Preprocesses one RGB frame for the model: the structure prior of a known hold, or
-/// the plane prior of the reference plane at `floor_z`.
+/// Preprocesses one RGB frame for the model: the structure prior of a known hold
+/// (`traced`: its tank top's z and the prior at model resolution), or the plane prior
+/// of the reference plane at `floor_z`.
 pub fn prepare(
     rgb: &image::RgbImage,
     camera: &CameraModel,
     floor_z: f64,
-    structure: Option<&depth::StructurePrior>,
+    traced: Option<(f64, &[f32])>,
     input_size: (u32, u32),
 ) -> Result<PreparedFrame, ServiceError> {
     let mut frame = depth::Frame::new(rgb, camera, floor_z)?;
-    if let Some(structure) = structure {
-        frame = frame.with_structure(structure);
+    if let Some((tank_top_z, map)) = traced {
+        frame = frame.with_traced_prior(tank_top_z, map);
     }
     let input = depth::preprocess(&[frame], input_size)?;
     Ok(PreparedFrame::from_input(input))
