@@ -68,7 +68,8 @@ fn between(z: f32, a: f32, b: f32, tau: f32) -> bool {
     let (da, db) = (z - a, z - b);
     // Opposite signs and both large; an invalid neighbour (0, NaN) never
     // qualifies because the product test fails or the depth is unusable.
-    usable(a) && usable(b) && da.abs() > tau && db.abs() > tau && (da > 0.0) != (db > 0.0)
+    // The jump tests first: on smooth surfaces they fail at once (most pixels).
+    da.abs() > tau && db.abs() > tau && (da > 0.0) != (db > 0.0) && usable(a) && usable(b)
 }
 
 /// Back-projects every usable pixel and keeps the world points `keep`
