@@ -97,7 +97,10 @@ impl Default for ServeConfig {
             model: PathBuf::from(crate::depth::DEFAULT_MODEL_PATH),
             calibration: PathBuf::from(DEFAULT_CALIBRATION_PATH),
             max_batch_size: 4,
-            max_queue_delay_ms: 5,
+            // On the CPU a fuller batch is barely cheaper per frame, so waiting for company
+            // only adds latency; batches still fill by themselves while the model is busy
+            // (loadtest/README.md measured 5 ms costing 25 % of throughput). A GPU wants more.
+            max_queue_delay_ms: 0,
             max_queue_size: 64,
             default_timeout_ms: 2000,
             max_timeout_ms: 10_000,
@@ -223,7 +226,7 @@ mod tests {
         assert_eq!(c.max_batch_size, 2, "the flag wins");
         assert_eq!(c.max_queue_size, 16, "the file fills in");
         assert_eq!(c.http_addr.port(), 9000);
-        assert_eq!(c.max_queue_delay_ms, 5, "defaults last");
+        assert_eq!(c.max_queue_delay_ms, 0, "defaults last");
         std::fs::write(&path, "max_bach_size = 8\n").unwrap();
         let err = ServeConfig::resolve(&ServeArgs {
             config: Some(path),

@@ -12,7 +12,7 @@ data:
     grpc_addr = "0.0.0.0:50051"
     model = "/opt/quaygrasp/model/quaydepth.onnx"
     max_batch_size = 4
-    max_queue_delay_ms = 5
+    max_queue_delay_ms = 0
     max_queue_size = 64
     default_timeout_ms = 2000
     max_timeout_ms = 10000
