@@ -7,7 +7,8 @@
 #   loadtest/bench.sh                 everything (about 15 minutes on 2 cores)
 #   QUICK=1 loadtest/bench.sh         shorter runs, no soak
 #
-# Settings (environment): PROVIDER=cpu|cuda, THREADS (intra-op threads, default 2),
+# Settings (environment): PROVIDER=cpu|cuda, THREADS (intra-op threads, default 1),
+# INSTANCES (model sessions, default 2),
 # BATCH (max batch size, default 4), DELAY (max queue delay ms, default 0),
 # SPIN (QUAYGRASP_ORT_SPINNING 0|1; unset: the build's default, off), SOAK_S (default 300),
 # OUT (default docs/perf), BATCHES (raw batch sweep, default "1,2,4,8").
@@ -16,7 +17,8 @@ set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 
 PROVIDER=${PROVIDER:-cpu}
-THREADS=${THREADS:-2}
+THREADS=${THREADS:-1}
+INSTANCES=${INSTANCES:-2}
 BATCH=${BATCH:-4}
 DELAY=${DELAY:-0}
 SOAK_S=${SOAK_S:-300}
@@ -48,22 +50,23 @@ export ORT_DYLIB_PATH
 cargo build --release --locked -p quaygrasp -p loadtest
 LT=target/release/loadtest
 CSV="$OUT/results.csv"
-echo "machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs), provider $PROVIDER, threads $THREADS, batch $BATCH, delay ${DELAY} ms, spin ${SPIN:-default}"
+echo "machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs), provider $PROVIDER, threads $THREADS x $INSTANCES sessions, batch $BATCH, delay ${DELAY} ms, spin ${SPIN:-default}"
 
 best() { python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['throughput_rps'])" "$1"; }
 
 # 1. The ceiling: the model alone, same threads, at the service's batch size and a sweep.
-$LT --target raw --provider "$PROVIDER" --intra-threads "$THREADS" --batch "$BATCHES" \
-    $RUN --label "raw $PROVIDER t$THREADS" --json "$OUT/raw.json" --csv "$CSV"
+$LT --target raw --provider "$PROVIDER" --intra-threads "$THREADS" --instances "$INSTANCES" --batch "$BATCHES" \
+    $RUN --label "raw $PROVIDER t$THREADS x$INSTANCES" --json "$OUT/raw.json" --csv "$CSV"
+# The ceiling is the best batch the service could form (any size up to its limit).
 python3 - "$OUT/raw.json" "$BATCH" > "$OUT/raw_at_batch.txt" <<'PY'
 import json, sys
 r = json.load(open(sys.argv[1])); b = int(sys.argv[2])
-print(next(x["throughput_rps"] for x in r["sweep"] if x["batch"] == b))
+print(max(x["throughput_rps"] for x in r["sweep"] if x["batch"] <= b))
 PY
 RAW=$(cat "$OUT/raw_at_batch.txt")
 if [[ -n ${SPIN:-} ]]; then
     # The ceiling with spinning on too (ONNX Runtime's own default): the service is compared with the better.
-    QUAYGRASP_ORT_SPINNING=1 $LT --target raw --provider "$PROVIDER" --intra-threads "$THREADS" \
+    QUAYGRASP_ORT_SPINNING=1 $LT --target raw --provider "$PROVIDER" --intra-threads "$THREADS" --instances "$INSTANCES" \
         --batch "$BATCH" $RUN --label "raw $PROVIDER t$THREADS spin on" \
         --json "$OUT/raw_default_spin.json" --csv "$CSV"
     RAW=$(python3 -c "import json,sys; print(max($RAW, json.load(open(sys.argv[1]))['throughput_rps']))" "$OUT/raw_default_spin.json")
@@ -71,7 +74,7 @@ fi
 
 # 2. The service.
 target/release/quaygrasp serve --http-addr "$HTTP" --grpc-addr "$GRPC" \
-    --max-batch-size "$BATCH" --max-queue-delay-ms "$DELAY" --intra-op-threads "$THREADS" \
+    --max-batch-size "$BATCH" --max-queue-delay-ms "$DELAY" --intra-op-threads "$THREADS" --instances "$INSTANCES" \
     --provider "$PROVIDER" --max-queue-size 64 > "$OUT/server.log" 2>&1 &
 SERVER=$!
 trap 'kill $SERVER 2>/dev/null || true' EXIT

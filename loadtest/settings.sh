@@ -28,7 +28,8 @@ MATRIX=${1:-"2 4 0 1 1
 2 1 0 1 1
 2 8 0 1 1
 1 4 0 1 1
-1 4 0 1 2"}
+1 4 0 - 2
+1 1 0 - 2"}
 
 tp() { python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['throughput_rps'])" "$1"; }
 p50() { python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['latency_ms']['p50'])" "$1"; }
@@ -37,7 +38,7 @@ echo "threads,batch,delay_ms,spin,instances,raw_fps,grpc_fps,ratio,grpc_p50_ms" 
 while read -r threads batch delay spin instances; do
     [[ -z $threads ]] && continue
     if [[ $spin == - ]]; then unset QUAYGRASP_ORT_SPINNING; else export QUAYGRASP_ORT_SPINNING=$spin; fi
-    $LT --target raw --intra-threads "$threads" --batch "$batch" $RUN --json /tmp/settings_raw.json > /dev/null
+    $LT --target raw --intra-threads "$threads" --instances "$instances" --batch "$batch" $RUN --json /tmp/settings_raw.json > /dev/null
     target/release/quaygrasp serve --http-addr "$HTTP" --grpc-addr "$GRPC" --max-batch-size "$batch" \
         --max-queue-delay-ms "$delay" --intra-op-threads "$threads" --instances "$instances" \
         > /tmp/settings_server.log 2>&1 &
@@ -46,7 +47,7 @@ while read -r threads batch delay spin instances; do
     $LT --target grpc --addr "$GRPC" --concurrency "$CONC" $RUN --json /tmp/settings_grpc.json > /dev/null
     kill -TERM "$server"; wait "$server" || true
     raw=$(tp /tmp/settings_raw.json); grpc=$(tp /tmp/settings_grpc.json); lat=$(p50 /tmp/settings_grpc.json)
-    # The ratio is against one session: with 2 instances of 1 thread, compare with the 2-thread raw row.
+    # The ratio is against the same sessions running the model alone, side by side.
     ratio=$(python3 -c "print(round($grpc/$raw, 3))")
     line="$threads,$batch,$delay,$spin,$instances,$raw,$grpc,$ratio,$lat"
     echo "$line" | tee -a "$OUT/settings.csv"

@@ -56,13 +56,13 @@ if ! grep -q "on cuda" "$OUT_ROOT/probe.log"; then
 fi
 
 # 1. Raw ceiling, batch sweep.
-target/release/loadtest --target raw --provider cuda --intra-threads "$THREADS" --batch "$RAW_BATCHES" \
+target/release/loadtest --target raw --provider cuda --intra-threads "$THREADS" --instances 1 --batch "$RAW_BATCHES" \
     --warmup 3 --window 5 --duration 60 --label "raw cuda" --json "$OUT_ROOT/raw_sweep.json" \
     --csv "$OUT_ROOT/results.csv"
 
 # 2. The service at each max batch size (bench.sh runs its own raw point at that batch too).
 for b in $GPU_BATCHES; do
-    PROVIDER=cuda BATCH=$b THREADS=$THREADS DELAY=${DELAY:-2} BATCHES=$b OUT="$OUT_ROOT/batch$b" \
+    PROVIDER=cuda BATCH=$b THREADS=$THREADS INSTANCES=1 DELAY=${DELAY:-2} BATCHES=$b OUT="$OUT_ROOT/batch$b" \
         loadtest/bench.sh
 done
 

@@ -104,9 +104,11 @@ impl Default for ServeConfig {
             max_queue_size: 64,
             default_timeout_ms: 2000,
             max_timeout_ms: 10_000,
-            // Two cores: one model thread using both beats two fighting for them.
-            intra_op_threads: 2,
-            instances: 1,
+            // Two cores, measured (loadtest/README.md): two one-thread sessions beat one
+            // two-thread session on throughput (94 vs 74 frames/s) and on tail latency,
+            // because a frame's decoding and planning then overlap another's inference.
+            intra_op_threads: 1,
+            instances: 2,
             provider: "cpu".into(),
             drain_timeout_s: 20,
             max_message_mib: 32,

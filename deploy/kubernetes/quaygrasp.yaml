@@ -16,8 +16,8 @@ data:
     max_queue_size = 64
     default_timeout_ms = 2000
     max_timeout_ms = 10000
-    intra_op_threads = 2
-    instances = 1
+    intra_op_threads = 1
+    instances = 2
     provider = "cpu"
     drain_timeout_s = 20
     log_json = true

@@ -123,8 +123,11 @@ pub struct Args {
     #[arg(long, value_delimiter = ',', default_value = "4")]
     pub batch: Vec<usize>,
     /// Raw: ONNX Runtime intra-op threads (match `quaygrasp serve --intra-op-threads`).
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = 1)]
     pub intra_threads: usize,
+    /// Raw: ONNX Runtime sessions running side by side (match `quaygrasp serve --instances`).
+    #[arg(long, default_value_t = 2)]
+    pub instances: usize,
     /// Raw: execution provider, cpu or cuda.
     #[arg(long, default_value = "cpu")]
     pub provider: String,
@@ -207,6 +210,9 @@ pub fn plan_runs(args: &Args) -> Result<Vec<(Load, usize)>> {
     }
     if args.requests == 0 || args.requests > MAX_REQUESTS {
         bail!("--requests must be in 1..={MAX_REQUESTS}");
+    }
+    if args.instances == 0 || args.instances > 64 {
+        bail!("--instances must be in 1..=64");
     }
     if args.frames == 0 || args.frames > 256 {
         bail!("--frames must be in 1..=256");

@@ -499,30 +499,39 @@ async fn open_dispatcher(
 /// The raw ceiling: `batch` run back to back on `backend` (on a blocking thread),
 /// measured with the same windows as the service. Returns the backend for the next run.
 pub async fn run_raw(
-    mut backend: Box<dyn DepthBackend>,
+    backends: Vec<Box<dyn DepthBackend>>,
     batch: Arc<ModelInput>,
     bounds: Bounds,
-) -> (Box<dyn DepthBackend>, Measured) {
+) -> (Vec<Box<dyn DepthBackend>>, Measured) {
     let shared = Shared::new(&bounds);
     let frames = batch.len() as u32;
-    let worker = tokio::task::spawn_blocking({
-        let shared = Arc::clone(&shared);
-        move || {
-            while shared.claim() {
-                let start = Instant::now();
-                let r = backend.run(&batch);
-                let err = r.err().map(|e| {
-                    eprintln!("raw: model execution failed: {e}");
-                    "ORT_ERROR".to_string()
-                });
-                shared.finish(start, frames, (err, None));
-            }
-            backend
-        }
-    });
+    // One tight loop per session, all drawing on the same request budget, as the
+    // service's instances draw on one queue.
+    let workers: Vec<_> = backends
+        .into_iter()
+        .map(|mut backend| {
+            let shared = Arc::clone(&shared);
+            let batch = Arc::clone(&batch);
+            tokio::task::spawn_blocking(move || {
+                while shared.claim() {
+                    let start = Instant::now();
+                    let r = backend.run(&batch);
+                    let err = r.err().map(|e| {
+                        eprintln!("raw: model execution failed: {e}");
+                        "ORT_ERROR".to_string()
+                    });
+                    shared.finish(start, frames, (err, None));
+                }
+                backend
+            })
+        })
+        .collect();
     let measured = monitor(&shared, &bounds).await;
-    let backend = worker.await.expect("the raw loop does not panic");
-    (backend, measured)
+    let mut backends = Vec::with_capacity(workers.len());
+    for w in workers {
+        backends.push(w.await.expect("the raw loop does not panic"));
+    }
+    (backends, measured)
 }
 
 /// Cuts windows from warm-up's end, samples RSS, and stops the run at the first of:

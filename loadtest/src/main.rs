@@ -84,11 +84,14 @@ async fn run_all(args: &Args, runs: &[(Load, usize)]) -> Result<Vec<RunResult>> 
             provider,
             runtime_path: None,
         };
-        let mut backend: Box<dyn DepthBackend> = Box::new(
-            OrtBackend::new(&config)
-                .with_context(|| format!("cannot load {}", args.model.display()))?,
-        );
-        let info = backend.info().clone();
+        let mut backends = (0..args.instances)
+            .map(|_| {
+                OrtBackend::new(&config)
+                    .map(|b| Box::new(b) as Box<dyn DepthBackend>)
+                    .with_context(|| format!("cannot load {}", args.model.display()))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let info = backends[0].info().clone();
         eprintln!("raw: {}", info.summary());
         let max_batch = runs.iter().map(|r| r.1).max().unwrap_or(1);
         let frames = workload::frames(max_batch.min(8), args.size, args.seed, cli::Encoding::Rgb8)?;
@@ -109,17 +112,20 @@ async fn run_all(args: &Args, runs: &[(Load, usize)]) -> Result<Vec<RunResult>> 
                 .collect::<Result<_, _>>()?;
             let input = Arc::new(depth::preprocess(&inputs, info.input_size)?);
             let b = bounds(args, Some(std::process::id()));
-            let (back, m) = drive::run_raw(backend, input, b).await;
-            backend = back;
-            let label = args
-                .label
-                .clone()
-                .unwrap_or_else(|| format!("raw {} t{}", info.provider, args.intra_threads));
+            let (back, m) = drive::run_raw(backends, input, b).await;
+            backends = back;
+            let label = args.label.clone().unwrap_or_else(|| {
+                format!(
+                    "raw {} t{} x{}",
+                    info.provider, args.intra_threads, args.instances
+                )
+            });
             let server = serde_json::json!({
                 "model": format!("{} {}", info.name, info.version),
                 "input": format!("{}x{}", info.input_size.0, info.input_size.1),
                 "execution_provider": info.provider.to_string(),
                 "intra_threads": args.intra_threads,
+                "instances": args.instances,
                 "batch": batch,
             });
             let r = result(

@@ -15,11 +15,38 @@ pub fn load_backends(config: &ServeConfig) -> Result<Vec<Box<dyn DepthBackend>>>
             let mut c = OrtConfig::new(&config.model);
             c.intra_threads = Some(config.intra_op_threads);
             c.provider = provider;
-            let b = OrtBackend::new(&c)
+            let mut b = OrtBackend::new(&c)
                 .with_context(|| format!("cannot load the model {}", config.model.display()))?;
+            warm_session(&mut b, config.max_batch_size)?;
             Ok(Box::new(b) as Box<dyn DepthBackend>)
         })
         .collect()
+}
+
+/// Runs one session once at every batch size it may get. The service's own warm-up
+/// goes through the queue, which picks whichever session is free, so without this a
+/// second session would grow its memory arena under load instead of before ready.
+fn warm_session(backend: &mut dyn DepthBackend, max_batch_size: usize) -> Result<()> {
+    let (w, h) = backend.info().input_size;
+    let (w, h) = (w as usize, h as usize);
+    for n in 1..=max_batch_size {
+        let input = crate::depth::ModelInput {
+            rgb: ndarray::Array4::from_elem((n, 3, h, w), 0.4),
+            plane_prior: ndarray::Array4::from_elem((n, 1, h, w), 1.0),
+            frames: vec![
+                crate::depth::FrameMeta {
+                    width: w as u32,
+                    height: h as u32,
+                    h: 10.0,
+                };
+                n
+            ],
+        };
+        backend
+            .run(&input)
+            .with_context(|| format!("warming the model up at batch size {n}"))?;
+    }
+    Ok(())
 }
 
 pub fn run(args: ServeArgs) -> Result<()> {
