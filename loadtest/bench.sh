@@ -9,7 +9,7 @@
 #
 # Settings (environment): PROVIDER=cpu|cuda, THREADS (intra-op threads, default 1),
 # INSTANCES (model sessions, default 2),
-# BATCH (max batch size, default 4), DELAY (max queue delay ms, default 0),
+# BATCH (max batch size, default 1), DELAY (max queue delay ms, default 0),
 # SPIN (QUAYGRASP_ORT_SPINNING 0|1; unset: the build's default, off), SOAK_S (default 300),
 # OUT (default docs/perf), BATCHES (raw batch sweep, default "1,2,4,8").
 # Writes OUT/*.json, OUT/results.csv and OUT/*.png; prints every figure.
@@ -19,7 +19,7 @@ cd "$(dirname "${BASH_SOURCE[0]}")/.."
 PROVIDER=${PROVIDER:-cpu}
 THREADS=${THREADS:-1}
 INSTANCES=${INSTANCES:-2}
-BATCH=${BATCH:-4}
+BATCH=${BATCH:-1}
 DELAY=${DELAY:-0}
 SOAK_S=${SOAK_S:-300}
 OUT=${OUT:-docs/perf}

@@ -27,7 +27,7 @@ pub struct ServeArgs {
     /// a missing file leaves the planner's raw scores.
     #[arg(long, env = "QUAYGRASP_CALIBRATION")]
     pub calibration: Option<PathBuf>,
-    /// Most frames per model execution.
+    /// Most frames per model execution [default: 1 on the CPU, 8 with CUDA].
     #[arg(long, env = "QUAYGRASP_MAX_BATCH_SIZE")]
     pub max_batch_size: Option<usize>,
     /// Longest a request waits for a fuller batch, ms.
@@ -68,6 +68,10 @@ pub struct ServeArgs {
 /// Where the service looks for its confidence calibration by default.
 pub const DEFAULT_CALIBRATION_PATH: &str = "model/calibration.json";
 
+/// `max_batch_size` when unset and the provider is CUDA: a GPU runs a batch of 8 in
+/// little more time than one frame.
+pub const GPU_MAX_BATCH_SIZE: usize = 8;
+
 /// The effective configuration, logged at start-up.
 #[derive(Debug, Clone, Serialize)]
 pub struct ServeConfig {
@@ -96,7 +100,10 @@ impl Default for ServeConfig {
             grpc_addr: "0.0.0.0:50051".parse().expect("static"),
             model: PathBuf::from(crate::depth::DEFAULT_MODEL_PATH),
             calibration: PathBuf::from(DEFAULT_CALIBRATION_PATH),
-            max_batch_size: 4,
+            // On the CPU a batch is no cheaper per frame than single frames (one-thread
+            // sessions: batch 4 is about a fifth slower per frame, and under load the queue
+            // then feeds itself), so frames run as they come; see GPU_MAX_BATCH_SIZE.
+            max_batch_size: 1,
             // On the CPU a fuller batch is barely cheaper per frame, so waiting for company
             // only adds latency; batches still fill by themselves while the model is busy
             // (loadtest/README.md measured 5 ms costing 25 % of throughput). A GPU wants more.
@@ -136,6 +143,11 @@ impl ServeConfig {
             None => ServeArgs::default(),
         };
         let d = Self::default();
+        let provider = args
+            .provider
+            .clone()
+            .or(file.provider)
+            .unwrap_or(d.provider);
         let c = Self {
             http_addr: args.http_addr.or(file.http_addr).unwrap_or(d.http_addr),
             grpc_addr: args.grpc_addr.or(file.grpc_addr).unwrap_or(d.grpc_addr),
@@ -148,7 +160,11 @@ impl ServeConfig {
             max_batch_size: args
                 .max_batch_size
                 .or(file.max_batch_size)
-                .unwrap_or(d.max_batch_size),
+                .unwrap_or(if provider == "cuda" {
+                    GPU_MAX_BATCH_SIZE
+                } else {
+                    d.max_batch_size
+                }),
             max_queue_delay_ms: args
                 .max_queue_delay_ms
                 .or(file.max_queue_delay_ms)
@@ -170,11 +186,7 @@ impl ServeConfig {
                 .or(file.intra_op_threads)
                 .unwrap_or(d.intra_op_threads),
             instances: args.instances.or(file.instances).unwrap_or(d.instances),
-            provider: args
-                .provider
-                .clone()
-                .or(file.provider)
-                .unwrap_or(d.provider),
+            provider,
             drain_timeout_s: args
                 .drain_timeout_s
                 .or(file.drain_timeout_s)

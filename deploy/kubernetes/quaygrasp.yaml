@@ -11,7 +11,7 @@ data:
     http_addr = "0.0.0.0:8080"
     grpc_addr = "0.0.0.0:50051"
     model = "/opt/quaygrasp/model/quaydepth.onnx"
-    max_batch_size = 4
+    max_batch_size = 1
     max_queue_delay_ms = 0
     max_queue_size = 64
     default_timeout_ms = 2000
