@@ -13,7 +13,9 @@
 //!    the opening the tool is commanded to (`width` plus its margin) and the
 //!    commanded opening fits the gripper's `max_opening`.
 //! 4. `stable`: the grasp centre lies within [`STABLE_SHARE`] of the target's
-//!    size from its centre of mass along each horizontal axis of the target.
+//!    size from its centre of mass ([`centre_of_mass`]: its solids' volume-weighted
+//!    centre, which for a screwdriver lies in the handle) along each horizontal axis
+//!    of the target.
 //! 5. `depth`: the fingertips reach below the target's true top by the finger
 //!    depth, or by [`MIN_GRIP_SHARE`] of the target's height when it is
 //!    shorter than the fingers.
@@ -34,7 +36,7 @@ use crate::grasp::{Grasp, GraspKind};
 use crate::sim::geometry::Ray;
 use crate::sim::heap::HeapField;
 use crate::sim::scene::{Gripper, Scene, SceneObject};
-use crate::sim::world::{object_sdf, object_solids, placed_solids};
+use crate::sim::world::{centre_of_mass, object_sdf, object_solids, placed_solids};
 
 /// Angle tolerance between the closing axis and a graspable axis.
 pub const AXIS_TOL_DEG: f64 = 15.0;
@@ -334,7 +336,7 @@ fn judge_pick(scene: &Scene, g: &Grasp) -> Verdict {
         failed.push(Rule::Width);
     }
     let r = target.pose.rotation_matrix();
-    let com = target.pose.translation_vector();
+    let com = centre_of_mass(target);
     let offset = Vector3::new(x - com.x, y - com.y, 0.0);
     let stable = (0..3).all(|i| {
         let col: Vector3<f64> = r.column(i).into();

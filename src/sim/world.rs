@@ -202,6 +202,42 @@ pub fn object_solids(obj: &SceneObject) -> Vec<(Solid, Matrix3<f64>, V3)> {
     }
 }
 
+/// The object's centre of mass in the world frame, for one density throughout (the
+/// simulator gives an object one material): the volume-weighted centre of its solids.
+/// It is the pose origin for symmetric shapes, but not for compound ones: a
+/// screwdriver's lies in its handle, not on its shaft at the middle of its length.
+pub fn centre_of_mass(obj: &SceneObject) -> V3 {
+    let (mut sum, mut volume) = (V3::zeros(), 0.0);
+    for (solid, _, offset) in object_solids(obj) {
+        let v = match solid {
+            Solid::Box { half } => 8.0 * half.x * half.y * half.z,
+            Solid::Tube {
+                r_out,
+                r_in,
+                half_len,
+            } => std::f64::consts::PI * (r_out * r_out - r_in * r_in) * 2.0 * half_len,
+            Solid::HexPrism {
+                r_corner,
+                r_in,
+                half_len,
+            } => {
+                (1.5 * 3f64.sqrt() * r_corner * r_corner - std::f64::consts::PI * r_in * r_in)
+                    * 2.0
+                    * half_len
+            }
+        };
+        // Every solid is symmetric about its own centre, its offset.
+        sum += offset * v;
+        volume += v;
+    }
+    let local = if volume > 0.0 {
+        sum / volume
+    } else {
+        V3::zeros()
+    };
+    obj.pose.rotation_matrix() * local + obj.pose.translation_vector()
+}
+
 /// Multi-part bench objects, each along local x (screwdriver) or z (weight).
 fn compound_parts(obj: &SceneObject) -> Vec<(Solid, Matrix3<f64>, V3)> {
     let [sx, sy, sz] = obj.size;
@@ -564,5 +600,46 @@ impl World {
             .heap
             .as_ref()
             .is_some_and(|h| h.field.blocks(ray, t_max))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::{generate_scene, Scenario, SceneSpec};
+
+    fn bench_object(class: &str) -> SceneObject {
+        let spec = SceneSpec {
+            class: Some(class.to_string()),
+            ..Default::default()
+        };
+        generate_scene(Scenario::Bench, 5, 0, 320, 240, &spec)
+            .objects
+            .into_iter()
+            .find(|o| o.class == class)
+            .expect("the scene holds the class asked for")
+    }
+
+    #[test]
+    fn a_screwdrivers_centre_of_mass_lies_in_its_handle() {
+        let s = bench_object("screwdriver");
+        let along = s.pose.rotation_matrix().column(0).into_owned();
+        let offset = (centre_of_mass(&s) - s.pose.translation_vector()).dot(&along);
+        // Handle: 42 % of the length from the −x end; the shaft's radius is 0.26 of the
+        // handle's, so it weighs 9 % as much: the centre sits 0.25 lengths toward the handle.
+        let length = s.size[0];
+        assert!(
+            (offset / length + 0.2475).abs() < 0.005,
+            "offset {offset} of length {length}"
+        );
+    }
+
+    #[test]
+    fn symmetric_objects_have_their_centre_of_mass_at_the_pose() {
+        for class in ["box", "tape_roll", "hex_nut", "water_bottle"] {
+            let o = bench_object(class);
+            let d = centre_of_mass(&o) - o.pose.translation_vector();
+            assert!(d.norm() < 1e-9, "{class}: {d:?}");
+        }
     }
 }
