@@ -5,7 +5,7 @@
 # 640x480 and raw-RGB8 frames, and a soak at 80% with the server's RSS sampled.
 #
 #   loadtest/bench.sh                 everything (about 15 minutes on 2 cores)
-#   QUICK=1 loadtest/bench.sh         shorter runs, no soak
+#   QUICK=1 loadtest/bench.sh         shorter runs, no soak (SOAK=1 keeps it)
 #
 # Settings (environment): PROVIDER=cpu|cuda, THREADS (intra-op threads, default 1),
 # INSTANCES (model sessions, default 2),
@@ -104,7 +104,7 @@ $LT $G --concurrency 8 --with-depth $RUN --label "grpc unary 320x240 jpeg+depth"
 echo "server peak RSS so far: $(grep VmHWM /proc/$SERVER/status)"
 
 # Soak: open loop at 80% of saturation, RSS sampled every window.
-if [[ ${QUICK:-0} != 1 ]]; then
+if [[ ${SOAK:-$((1 - ${QUICK:-0}))} == 1 ]]; then
     EIGHTY=$(python3 -c "print(round($SAT*0.8, 2))")
     $LT $G --rate "$EIGHTY" --warmup 5 --window 10 --duration "$SOAK_S" --full --requests 1000000 \
         --label "grpc soak 80%" --json "$OUT/grpc_soak80.json"
