@@ -157,14 +157,13 @@ impl ServeConfig {
                 .clone()
                 .or(file.calibration)
                 .unwrap_or(d.calibration),
-            max_batch_size: args
-                .max_batch_size
-                .or(file.max_batch_size)
-                .unwrap_or(if provider == "cuda" {
+            max_batch_size: args.max_batch_size.or(file.max_batch_size).unwrap_or(
+                if provider == "cuda" {
                     GPU_MAX_BATCH_SIZE
                 } else {
                     d.max_batch_size
-                }),
+                },
+            ),
             max_queue_delay_ms: args
                 .max_queue_delay_ms
                 .or(file.max_queue_delay_ms)
