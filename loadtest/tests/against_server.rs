@@ -148,10 +148,17 @@ async fn raw_mode_runs_the_model_in_batches() {
         })
         .collect();
     let batch = std::sync::Arc::new(depth::preprocess(&inputs, (320, 240)).unwrap());
-    let (_backend, m) = drive::run_raw(backend, batch, bounds(5)).await;
+    let (backends, m) = drive::run_raw(vec![backend], batch.clone(), bounds(5)).await;
     assert_eq!(m.completed, 5, "five executions");
     assert_eq!(m.summary.ok, 5);
     // Throughput counts frames: two per execution.
     let per_exec = m.summary.throughput * m.seconds / 5.0;
     assert!((per_exec - 2.0).abs() < 1e-9, "{per_exec}");
+    // Two sessions side by side share one request budget: still five executions in all.
+    let another: Box<dyn DepthBackend> =
+        Box::new(OrtBackend::new(&config).expect("ONNX Runtime and the model"));
+    let second = backends.into_iter().chain([another]).collect();
+    let (_, m) = drive::run_raw(second, batch, bounds(5)).await;
+    assert_eq!(m.completed, 5, "five executions over two sessions");
+    assert_eq!(m.summary.ok, 5);
 }
