@@ -16,7 +16,10 @@ start=$(date +%s)
 for scenario in bench hold; do
     scenes=135; [[ $scenario == hold ]] && scenes=375
     for mode in rgb rgbd depth; do
+        # Three times as many calibration scenes as test scenes: the isotonic fit's own
+        # noise was most of the ECE (hold depth 0.064 with 1x, 0.043 with 3x).
         target/release/quaygrasp eval --scenario "$scenario" --scenes "$scenes" --seed 11 \
+            --calibration-scenes $((3 * scenes)) \
             --mode "$mode" --out "$OUT/${scenario}_${mode}"
     done
 done
