@@ -39,7 +39,7 @@ impl StructurePrior {
     /// The prior geometry of `workspace`; its tank top is `hold_min.z`.
     pub fn new(workspace: &Workspace) -> Self {
         let hold = HoldStructure {
-            floor_z: workspace.hold_min[2],
+            floor_z: workspace.tank_top_z(),
             hold: Aabb3 {
                 min: workspace.hold_min,
                 max: workspace.hold_max,
@@ -135,22 +135,17 @@ impl PriorKey {
         camera_to_world: &RigidTransform,
         size: (u32, u32),
     ) -> Self {
-        let ws = workspace
-            .hold_min
-            .iter()
-            .chain(&workspace.hold_max)
-            .chain(&workspace.hatch_min)
-            .chain(&workspace.hatch_max)
-            .chain([&workspace.hatch_z]);
-        let pose = camera_to_world
+        let camera = camera_to_world
             .rotation
             .iter()
             .flatten()
-            .chain(&camera_to_world.translation);
-        let bits = ws
-            .chain(pose)
+            .chain(&camera_to_world.translation)
             .chain([&k.fx, &k.fy, &k.cx, &k.cy])
-            .map(|x| x.to_bits())
+            .copied();
+        let bits = workspace
+            .coordinates()
+            .chain(camera)
+            .map(f64::to_bits)
             .chain([u64::from(size.0), u64::from(size.1)])
             .collect();
         Self(bits)

@@ -165,17 +165,26 @@ pub struct Workspace {
 }
 
 impl Workspace {
-    /// Finite and properly ordered boxes.
-    pub fn is_valid(&self) -> bool {
-        let all = self
-            .hold_min
+    /// Every coordinate in a fixed order: hold min, hold max, hatch min, hatch max,
+    /// coaming top.
+    pub fn coordinates(&self) -> impl Iterator<Item = f64> + '_ {
+        self.hold_min
             .iter()
             .chain(&self.hold_max)
             .chain(&self.hatch_min)
             .chain(&self.hatch_max)
-            .chain(std::iter::once(&self.hatch_z));
-        let finite = all.into_iter().all(|v| v.is_finite());
-        finite
+            .chain([&self.hatch_z])
+            .copied()
+    }
+
+    /// The tank top (the hold box's floor): a hold's reference plane.
+    pub fn tank_top_z(&self) -> f64 {
+        self.hold_min[2]
+    }
+
+    /// Finite and properly ordered boxes.
+    pub fn is_valid(&self) -> bool {
+        self.coordinates().all(f64::is_finite)
             && (0..3).all(|i| self.hold_min[i] < self.hold_max[i])
             && (0..2).all(|i| self.hatch_min[i] < self.hatch_max[i])
     }

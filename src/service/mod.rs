@@ -307,7 +307,7 @@ impl Engine {
                         let (map, outcome) =
                             priors.get_or_trace(ws, &k, &d.camera.camera_to_world, input_size);
                         telemetry::prior_cache(outcome);
-                        (ws.hold_min[2], map)
+                        (ws.tank_top_z(), map)
                     });
                     let traced = traced.as_ref().map(|(z, map)| (*z, &map[..]));
                     Some(prepare(rgb, &d.camera, d.floor_z, traced, input_size)?)

@@ -153,14 +153,7 @@ fn gripper(g: &GripperSpec) -> Result<GripperSpec, ServiceError> {
 }
 
 fn workspace(w: &Workspace) -> Result<Workspace, ServiceError> {
-    let all = w
-        .hold_min
-        .iter()
-        .chain(&w.hold_max)
-        .chain(&w.hatch_min)
-        .chain(&w.hatch_max)
-        .chain([&w.hatch_z]);
-    if all.into_iter().any(|v| !v.is_finite()) {
+    if w.coordinates().any(|v| !v.is_finite()) {
         return Err(ServiceError::invalid(
             "workspace",
             "every value must be finite",
@@ -236,7 +229,7 @@ pub fn validate(
     let floor_z = finite(
         "floor_z",
         raw.floor_z
-            .or(workspace.as_ref().map(|w| w.hold_min[2]))
+            .or(workspace.as_ref().map(Workspace::tank_top_z))
             .unwrap_or(0.0),
     )?;
     if camera.camera_to_world.translation[2] <= floor_z {
