@@ -4,6 +4,8 @@ from __future__ import annotations
 import json
 import sys
 
+from .data import BULK_WEIGHT
+
 M_ORDER = (("abs_rel", "AbsRel", 4), ("rmse", "RMSE m", 3), ("log10", "log10", 4), ("delta1", "δ1", 4),
            ("delta2", "δ2", 4), ("delta3", "δ3", 4), ("delta_1_05", "δ<1.05", 4), ("mae_cm", "MAE cm", 3))
 
@@ -118,7 +120,7 @@ def write_card(m: dict, path: str) -> None:
         w(f"| {k} | {v['seed']} | {v['counts'].get('hold')} | {v['counts'].get('bench')} | {'yes' if v['sensor_depth'] else 'no'} |")
     w("\nGround truth is `depth.png` (uint16 mm, 0 = no measurement, excluded everywhere). Sensor-hole metrics use "
       "the test pixels where `sensor_depth.png` is 0 but the ground truth is valid. Training uses random "
-      f"{arms['stage1']['crop'][1]}×{arms['stage1']['crop'][0]} crops at full resolution, 70 % hold / 30 % bench frames per batch (the pixel scale is kept, the prior is cropped with the image), random horizontal and "
+      f"{arms['stage1']['crop'][1]}×{arms['stage1']['crop'][0]} crops at full resolution, 70 % hold / 30 % bench frames per batch, bulk hold frames drawn {BULK_WEIGHT:g}× as often as the other hold frames (the pixel scale is kept, the prior is cropped with the image), random horizontal and "
       "vertical flips (a mirrored image with a mirrored prior is a valid mirrored scene), and mild brightness/"
       "contrast/colour jitter; evaluation is at the full 320×240.\n")
 

@@ -39,6 +39,10 @@ ARRAYS = ("rgb", "depth", "prior", "plane_prior", "h", "sensor")
 # Share of hold crops trained with the plane prior instead of the structure prior: requests
 # without a workspace get the plane prior, and the model must still do its best on them.
 PLANE_PRIOR_MIX = 0.2
+# Bulk frames are drawn this many times as often as other hold frames: a heap filling the view
+# is the hardest case (13 % of its pixels fell outside delta1 with uniform sampling, against
+# 0.5 % for unit cargo), and it is only 30 % of the hold frames.
+BULK_WEIGHT = 2.0
 
 
 def build_cache(src_root: str, cache_dir: str, sensor: bool = False, procs: int = 2, log=print,
@@ -81,6 +85,13 @@ def build_cache(src_root: str, cache_dir: str, sensor: bool = False, procs: int 
     log(f"cached {n} frames from {src_root} -> {cache_dir}")
 
 
+def _arrangement(frame_dir: str) -> str:
+    try:
+        return json.load(open(os.path.join(frame_dir, "scene.json"))).get("arrangement", "?")
+    except OSError:
+        return "?"  # the cache outlived its frames: uniform sampling
+
+
 class Split:
     """A memory-mapped cached split."""
 
@@ -95,6 +106,12 @@ class Split:
         self.h = np.load(os.path.join(cache_dir, "h.npy"))
         sp = os.path.join(cache_dir, "sensor.npy")
         self.sensor = np.load(sp, mmap_mode="r") if os.path.exists(sp) else None
+        self.arrangement = [_arrangement(f["dir"]) for f in self.meta["frames"]]
+
+    def frame_weights(self) -> np.ndarray:
+        """Per-frame sampling probabilities for training (bulk frames weighted by BULK_WEIGHT)."""
+        w = np.array([BULK_WEIGHT if a == "bulk" else 1.0 for a in self.arrangement], np.float64)
+        return w / w.sum()
 
     def __len__(self):
         return len(self.h)
@@ -118,13 +135,14 @@ class Concat:
         sizes = np.array([len(s) for s in splits], np.float64)
         w = sizes if weights is None else np.asarray(weights, np.float64)
         self.weights = w / w.sum()
+        self.frame_p = [s.frame_weights() for s in splits]
 
     def __len__(self):
         return len(self.index)
 
     def pick(self, rng, n):
         si = rng.choice(len(self.splits), size=n, p=self.weights)
-        return [(int(s), int(rng.integers(0, len(self.splits[s])))) for s in si]
+        return [(int(s), int(rng.choice(len(self.splits[s]), p=self.frame_p[s]))) for s in si]
 
 
 def sample_batch(data: Concat, rng: np.random.Generator, batch: int, crop_hw=(144, 192), augment=True):
