@@ -341,6 +341,39 @@ fn single_box_grasped_across_its_minor_axis() {
     assert!(json.get("bite_volume_m3").is_none());
 }
 
+/// A nut-sized load on a bench seen by a noisy sensor: only 6σ tall. The jaws
+/// must be allowed down to the table: the highest noisy table cell under
+/// their footprint is noise, not an obstacle (it sits ~3σ up and would leave
+/// the fingers too shallow a grip to count).
+#[test]
+fn small_load_on_a_noisy_table_is_gripped_down_to_the_table() {
+    let cam = nadir_camera(0.0, 0.0, 1.0, 300.0);
+    let sigma = 0.002;
+    let b = SynthBox {
+        c: [0.02, -0.01],
+        half: [0.013, 0.012],
+        yaw: 0.3,
+        height: 0.012,
+    };
+    let mut depth = render_boxes(&cam, &[b]);
+    let mut rng = quaygrasp::rng::Rng::new(7);
+    for z in &mut depth.data {
+        *z += (sigma * rng.normal()) as f32;
+    }
+    let bench = GripperSpec {
+        max_opening: 0.085,
+        jaw_width: 0.022,
+        finger_depth: 0.03,
+        jaw_thickness: 0.008,
+    };
+    let out = plan_simple(&depth, &cam, &bench, None, 0.0);
+    let g = out.grasps.first().unwrap_or_else(|| panic!("{:?}", out.diagnostics));
+    assert!(b.contains(g.position[0], g.position[1]), "{:?}", g.position);
+    // Most of the 12 mm height gripped: fingertips within noise of the table.
+    let grip = g.features.grip_depth;
+    assert!(grip > 0.008 && grip <= b.height + 3.0 * sigma, "grip {grip}");
+}
+
 #[test]
 fn too_wide_for_the_gripper_is_rejected() {
     let cam = nadir_camera(0.0, 0.0, 14.0, 260.0);

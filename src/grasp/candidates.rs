@@ -269,7 +269,7 @@ fn evaluate(
     // Free-space evidence is taken at the deepest the fingertips may go.
     let seen = Some((&vis, z_top - fd));
     let sw = sweep(
-        hm,
+        ctx.obstacles,
         centre,
         axis,
         width / 2.0,
@@ -309,7 +309,7 @@ fn evaluate(
     let mut clearance = 0.0;
     for m in [0.5 * m_ref, m_ref, 2.0 * m_ref] {
         let s2 = sweep(
-            hm,
+            ctx.obstacles,
             centre,
             axis,
             width / 2.0,

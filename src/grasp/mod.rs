@@ -344,6 +344,10 @@ pub(crate) struct Context<'a> {
     pub point_cell: &'a [u32],
     /// The height map of the kept points.
     pub hm: &'a HeightMap,
+    /// What the jaws can meet on the way down: [`Context::hm`] with every
+    /// background cell (not clear of the floor by the foreground threshold)
+    /// lowered to the floor plane ([`obstacle_map`]).
+    pub obstacles: &'a HeightMap,
     /// The fitted floor plane.
     pub floor: fit::PlaneFit,
     /// Segments and objects.
@@ -557,6 +561,7 @@ pub fn plan(req: &PlanRequest) -> PlanOutput {
         max_opening: g.max_opening,
     };
     let seg = segment::segment(&hm, &h, &seg_params);
+    let obstacles = obstacle_map(&hm, &h, seg_params.min_height);
     let params = Params {
         cell,
         sigma,
@@ -587,6 +592,7 @@ pub fn plan(req: &PlanRequest) -> PlanOutput {
         cloud: &cloud,
         point_cell: &point_cell,
         hm: &hm,
+        obstacles: &obstacles,
         floor: floor.plane,
         seg: &seg,
         params,
@@ -614,6 +620,23 @@ pub fn plan(req: &PlanRequest) -> PlanOutput {
         gr.rank = i as u32;
     }
     out.grasps = grasps;
+    out
+}
+
+/// The height map as the jaws meet it: cells standing less than `min_height`
+/// (the foreground threshold) above the floor are the floor, within noise, and
+/// get the fitted plane's height. Each cell keeps the highest of its noisy
+/// points, so the maximum over a jaw's footprint of many floor cells sits
+/// about 3σ above the floor: taken as an obstacle, it stops the fingers short
+/// of a load only a few σ tall (a nut on a bench, a low pallet in a hold).
+fn obstacle_map(hm: &HeightMap, h: &[f32], min_height: f32) -> HeightMap {
+    let mut out = hm.clone();
+    for (k, (top, &above)) in out.top.iter_mut().zip(h).enumerate() {
+        if above != UNKNOWN && above <= min_height {
+            debug_assert!(hm.known(k));
+            *top -= above;
+        }
+    }
     out
 }
 
