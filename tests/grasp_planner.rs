@@ -374,6 +374,90 @@ fn small_load_on_a_noisy_table_is_gripped_down_to_the_table() {
     assert!(grip > 0.008 && grip <= b.height + 3.0 * sigma, "grip {grip}");
 }
 
+/// A cone of bulk at its 30° angle of repose whose apex lies beyond the
+/// camera's view (+x): the slope rises on out of the picture. A bite whose
+/// uphill jaw lies outside the view must not be sunk from the downhill jaw's
+/// height (that claims the slope's whole rise as material): its estimate has
+/// to match the bite the grab really lands and takes.
+#[test]
+fn bite_on_a_slope_running_out_of_view_is_not_overestimated() {
+    let (height, f, slope) = (20.0, 200.0, 30f64.to_radians().tan());
+    let cam = nadir_camera(0.0, 0.0, height, f);
+    let surface = |x: f64, y: f64| (slope * (13.0 - (x - 17.0).hypot(y))).max(0.0);
+    let mut data = vec![0f32; 320 * 240];
+    for v in 0..240 {
+        for u in 0..320 {
+            let (a, b) = ((u as f64 - cam.cx) / f, (v as f64 - cam.cy) / f);
+            // Depth Z along the (downward) optical axis where the ray meets the
+            // surface: height − Z = surface(Z·a, −Z·b), by bisection.
+            let (mut lo, mut hi) = (0.0, height);
+            for _ in 0..50 {
+                let z = 0.5 * (lo + hi);
+                if height - z > surface(z * a, -z * b) {
+                    lo = z;
+                } else {
+                    hi = z;
+                }
+            }
+            data[v * 320 + u] = hi as f32;
+        }
+    }
+    let depth = DepthImage::new(320, 240, data);
+    let ws = Workspace {
+        hold_min: [-18.0, -14.0, 0.0],
+        hold_max: [18.0, 14.0, 14.0],
+        hatch_min: [-16.0, -12.0],
+        hatch_max: [16.0, 12.0],
+        hatch_z: 15.0,
+    };
+    let grab = GripperSpec {
+        max_opening: 5.0,
+        jaw_width: 2.5,
+        finger_depth: 1.0,
+        jaw_thickness: 0.3,
+    };
+    let out = plan_simple(&depth, &cam, &grab, Some(&ws), 0.0);
+    let digs: Vec<_> = out.grasps.iter().filter(|g| g.kind == GraspKind::Dig).collect();
+    assert!(!digs.is_empty(), "{:?}", out.diagnostics);
+    for g in digs {
+        let (c, a) = (g.position, g.closing_axis);
+        let at = |s: f64, t: f64| surface(c[0] + a[0] * s - a[1] * t, c[1] + a[1] * s + a[0] * t);
+        // The grab lands where the higher jaw (mean over its footprint) meets
+        // the material, sinks its finger depth and takes what is above the tips.
+        let n = 40;
+        let mean = |s0: f64, s1: f64| {
+            let mut sum = 0.0;
+            for i in 0..n {
+                for j in 0..n {
+                    let s = s0 + (s1 - s0) * (i as f64 + 0.5) / n as f64;
+                    let t = grab.jaw_width * ((j as f64 + 0.5) / n as f64 - 0.5);
+                    sum += at(s, t);
+                }
+            }
+            sum / (n * n) as f64
+        };
+        let h = grab.max_opening / 2.0;
+        let land = mean(h, h + grab.jaw_thickness).max(mean(-h - grab.jaw_thickness, -h));
+        let tip = land - grab.finger_depth;
+        let mut bite = 0.0;
+        for i in 0..n {
+            for j in 0..n {
+                let s = grab.max_opening * ((i as f64 + 0.5) / n as f64 - 0.5);
+                let t = grab.jaw_width * ((j as f64 + 0.5) / n as f64 - 0.5);
+                bite += (at(s, t) - tip).max(0.0);
+            }
+        }
+        bite *= grab.max_opening * grab.jaw_width / (n * n) as f64;
+        let est = g.bite_volume_m3.unwrap();
+        assert!(
+            (est - bite).abs() <= 0.3 * bite + 1.5,
+            "at {:?} axis {:?}: estimated {est:.2} m³, lands and takes {bite:.2} m³",
+            g.position,
+            g.closing_axis
+        );
+    }
+}
+
 #[test]
 fn too_wide_for_the_gripper_is_rejected() {
     let cam = nadir_camera(0.0, 0.0, 14.0, 260.0);

@@ -8,7 +8,9 @@
 //! - a bite centre must keep the open grab (half its opening, plus the jaw
 //!   and a clearance) inside the hatch opening, and sit on material;
 //! - local maxima of the level, at least one grab opening apart, are the
-//!   candidates, highest first;
+//!   candidates, highest first, plus centres on a grid half a grab opening
+//!   apart: a peak at the edge of the allowed region is often a slope that
+//!   rises on out of it, where a bite takes little;
 //! - four yaws are tried and the one with the largest bite kept. The grab
 //!   lands where its higher jaw meets the material, sinks `finger_depth` and
 //!   closes; the bite is the material above the jaw tips inside the open
@@ -162,23 +164,34 @@ fn segment_digs(ctx: &Context, si: u32, id: u32, rejected: &mut RejectCounts) ->
         }
     }
     peaks.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+    // Grid centres, half an opening apart, after the peaks.
+    let step = ((g.max_opening / 2.0 / cell).round() as usize).max(1);
+    let grid = (rm..ny - rm)
+        .step_by(step)
+        .flat_map(|j| (rm..nx - rm).step_by(step).map(move |i| j * nx + i))
+        .filter(|&k| !level[k].is_nan())
+        .map(|k| (level[k], k));
+    let candidates: Vec<(f32, usize)> = peaks.iter().copied().chain(grid).collect();
     let wanted = ctx.max_grasps.clamp(1, 8);
-    let mut chosen: Vec<(f64, f64)> = Vec::new();
-    let mut out = Vec::new();
-    for &(v, k) in &peaks {
+    // Every candidate is tried; the best bites, one grab opening apart, are kept.
+    let mut bites: Vec<Grasp> = candidates
+        .iter()
+        .filter_map(|&(v, k)| {
+            let (x, y) = hm.centre(k);
+            bite(ctx, [x, y], v as f64, (lo_level, hi_level), id)
+        })
+        .collect();
+    bites.sort_by(|a, b| b.confidence.total_cmp(&a.confidence));
+    let mut out: Vec<Grasp> = Vec::new();
+    for gr in bites {
         if out.len() >= wanted {
             break;
         }
-        let (x, y) = hm.centre(k);
-        let spacing = g.max_opening;
-        if chosen
+        let (x, y) = (gr.position[0], gr.position[1]);
+        if out
             .iter()
-            .any(|&(cx, cy)| (cx - x).hypot(cy - y) < spacing)
+            .all(|o| (o.position[0] - x).hypot(o.position[1] - y) >= g.max_opening)
         {
-            continue;
-        }
-        if let Some(gr) = bite(ctx, [x, y], v as f64, (lo_level, hi_level), id) {
-            chosen.push((x, y));
             out.push(gr);
         }
     }
@@ -254,9 +267,17 @@ fn bite(ctx: &Context, centre: [f64; 2], level: f64, range: (f64, f64), id: u32)
         // then decides, and the unseen share lowers the confidence. Material
         // stands no steeper than its angle of repose (< 45°), so a jaw
         // footprint far below the centre's level is a hole in the data.
-        let (l0, l1) = (mean_top(hm, &jaws[0].rect), mean_top(hm, &jaws[1].rect));
-        let Some(seen) = l0.into_iter().chain(l1).reduce(f64::max) else {
-            continue;
+        let seen = match (mean_top(hm, &jaws[0].rect), mean_top(hm, &jaws[1].rect)) {
+            (Some(a), Some(b)) => a.max(b),
+            // One jaw over unseen ground (outside the view, behind a cone, a
+            // sensor hole): the surface is taken to go on as it does through
+            // the centre, i.e. the seen jaw mirrored through the centre's
+            // level. On a peak that is the seen height; on a slope it is the
+            // uphill side, which lands the grab early and shrinks the bite.
+            // Trusting the seen jaw alone would sink a grab straddling a
+            // slope that runs out of view by the whole slope's rise.
+            (Some(a), None) | (None, Some(a)) => a.max(2.0 * level - a),
+            (None, None) => continue,
         };
         let landing = seen.max(level - mo / 2.0);
         // Less material than half a bite over the tank top is clean-up work
