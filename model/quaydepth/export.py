@@ -12,7 +12,7 @@ import torch
 from .geometry import PLANE_PRIOR_FORMULA, STRUCTURE_PRIOR
 
 OPSET = 18
-VERSION = "2.0.0"
+VERSION = "2.1.0"
 
 
 class _Wrapper(torch.nn.Module):
