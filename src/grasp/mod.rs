@@ -12,7 +12,8 @@
 //! 4. [`candidates`]: per object, a plane and principal axes of its top-layer
 //!    points; jaws closing across the narrowest direction and five more yaws;
 //!    each checked by [`collision`] against the height map (with free-space
-//!    evidence for unseen cells) and the hatch, scored by [`score`].
+//!    evidence for unseen cells; background cells count at the floor plane's
+//!    height, not their noisy maximum) and the hatch, scored by [`score`].
 //! 5. [`dig`]: for bulk, bites at the highest reachable material, clear of
 //!    the coaming by half the grab's opening plus a clearance.
 //!
