@@ -367,11 +367,17 @@ fn small_load_on_a_noisy_table_is_gripped_down_to_the_table() {
         jaw_thickness: 0.008,
     };
     let out = plan_simple(&depth, &cam, &bench, None, 0.0);
-    let g = out.grasps.first().unwrap_or_else(|| panic!("{:?}", out.diagnostics));
+    let g = out
+        .grasps
+        .first()
+        .unwrap_or_else(|| panic!("{:?}", out.diagnostics));
     assert!(b.contains(g.position[0], g.position[1]), "{:?}", g.position);
     // Most of the 12 mm height gripped: fingertips within noise of the table.
     let grip = g.features.grip_depth;
-    assert!(grip > 0.008 && grip <= b.height + 3.0 * sigma, "grip {grip}");
+    assert!(
+        grip > 0.008 && grip <= b.height + 3.0 * sigma,
+        "grip {grip}"
+    );
 }
 
 /// A cone of bulk at its 30° angle of repose whose apex lies beyond the
@@ -417,7 +423,11 @@ fn bite_on_a_slope_running_out_of_view_is_not_overestimated() {
         jaw_thickness: 0.3,
     };
     let out = plan_simple(&depth, &cam, &grab, Some(&ws), 0.0);
-    let digs: Vec<_> = out.grasps.iter().filter(|g| g.kind == GraspKind::Dig).collect();
+    let digs: Vec<_> = out
+        .grasps
+        .iter()
+        .filter(|g| g.kind == GraspKind::Dig)
+        .collect();
     assert!(!digs.is_empty(), "{:?}", out.diagnostics);
     for g in digs {
         let (c, a) = (g.position, g.closing_axis);
