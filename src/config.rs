@@ -101,12 +101,10 @@ impl Default for ServeConfig {
             model: PathBuf::from(crate::depth::DEFAULT_MODEL_PATH),
             calibration: PathBuf::from(DEFAULT_CALIBRATION_PATH),
             // On the CPU a batch is no cheaper per frame than single frames (one-thread
-            // sessions: batch 4 is about a fifth slower per frame, and under load the queue
-            // then feeds itself), so frames run as they come; see GPU_MAX_BATCH_SIZE.
+            // sessions: batch 4 is about a fifth slower per frame), so frames run as they
+            // come, and waiting for company only adds latency (loadtest/README.md: 5 ms
+            // of queue delay cost 25 % of throughput). A GPU wants both: GPU_MAX_BATCH_SIZE.
             max_batch_size: 1,
-            // On the CPU a fuller batch is barely cheaper per frame, so waiting for company
-            // only adds latency; batches still fill by themselves while the model is busy
-            // (loadtest/README.md measured 5 ms costing 25 % of throughput). A GPU wants more.
             max_queue_delay_ms: 0,
             max_queue_size: 64,
             default_timeout_ms: 2000,

@@ -106,11 +106,11 @@ class Split:
         self.h = np.load(os.path.join(cache_dir, "h.npy"))
         sp = os.path.join(cache_dir, "sensor.npy")
         self.sensor = np.load(sp, mmap_mode="r") if os.path.exists(sp) else None
-        self.arrangement = [_arrangement(f["dir"]) for f in self.meta["frames"]]
 
     def frame_weights(self) -> np.ndarray:
         """Per-frame sampling probabilities for training (bulk frames weighted by BULK_WEIGHT)."""
-        w = np.array([BULK_WEIGHT if a == "bulk" else 1.0 for a in self.arrangement], np.float64)
+        arrangement = [_arrangement(f["dir"]) for f in self.meta["frames"]]
+        w = np.array([BULK_WEIGHT if a == "bulk" else 1.0 for a in arrangement], np.float64)
         return w / w.sum()
 
     def __len__(self):

@@ -7,14 +7,14 @@
 //!   window around each cell (integral images, so any window costs the same);
 //! - a bite centre must keep the open grab (half its opening, plus the jaw
 //!   and a clearance) inside the hatch opening, and sit on material;
-//! - local maxima of the level, at least one grab opening apart, are the
-//!   candidates, highest first, plus centres on a grid half a grab opening
-//!   apart: a peak at the edge of the allowed region is often a slope that
-//!   rises on out of it, where a bite takes little;
-//! - four yaws are tried and the one with the largest bite kept. The grab
-//!   lands where its higher jaw meets the material, sinks `finger_depth` and
-//!   closes; the bite is the material above the jaw tips inside the open
-//!   footprint (opening × jaw width), see [`Bite`].
+//! - local maxima of the level are the candidates, plus centres on a grid
+//!   half a grab opening apart: a peak at the edge of the allowed region is
+//!   often a slope that rises on out of it, where a bite takes little;
+//! - four yaws are tried per candidate and the one with the largest bite
+//!   kept. The grab lands where its higher jaw meets the material, sinks
+//!   `finger_depth` and closes; the bite is the material above the jaw tips
+//!   inside the open footprint (opening × jaw width), see [`Bite`];
+//! - the best-scoring bites at least one grab opening apart are returned.
 
 use super::collision::JawBox;
 use super::heightmap::Rect;
@@ -163,6 +163,7 @@ fn segment_digs(ctx: &Context, si: u32, id: u32, rejected: &mut RejectCounts) ->
             }
         }
     }
+    // Highest first: among bites of equal confidence the higher peak wins.
     peaks.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
     // Grid centres, half an opening apart, after the peaks.
     let step = ((g.max_opening / 2.0 / cell).round() as usize).max(1);
@@ -171,12 +172,12 @@ fn segment_digs(ctx: &Context, si: u32, id: u32, rejected: &mut RejectCounts) ->
         .flat_map(|j| (rm..nx - rm).step_by(step).map(move |i| j * nx + i))
         .filter(|&k| !level[k].is_nan())
         .map(|k| (level[k], k));
-    let candidates: Vec<(f32, usize)> = peaks.iter().copied().chain(grid).collect();
     let wanted = ctx.max_grasps.clamp(1, 8);
     // Every candidate is tried; the best bites, one grab opening apart, are kept.
-    let mut bites: Vec<Grasp> = candidates
-        .iter()
-        .filter_map(|&(v, k)| {
+    let mut bites: Vec<Grasp> = peaks
+        .into_iter()
+        .chain(grid)
+        .filter_map(|(v, k)| {
             let (x, y) = hm.centre(k);
             bite(ctx, [x, y], v as f64, (lo_level, hi_level), id)
         })

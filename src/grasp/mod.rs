@@ -632,9 +632,8 @@ pub fn plan(req: &PlanRequest) -> PlanOutput {
 /// of a load only a few σ tall (a nut on a bench, a low pallet in a hold).
 fn obstacle_map(hm: &HeightMap, h: &[f32], min_height: f32) -> HeightMap {
     let mut out = hm.clone();
-    for (k, (top, &above)) in out.top.iter_mut().zip(h).enumerate() {
+    for (top, &above) in out.top.iter_mut().zip(h) {
         if above != UNKNOWN && above <= min_height {
-            debug_assert!(hm.known(k));
             *top -= above;
         }
     }
