@@ -16,10 +16,12 @@ start=$(date +%s)
 for scenario in bench hold; do
     scenes=135; [[ $scenario == hold ]] && scenes=375
     for mode in rgb rgbd depth; do
-        # Three times as many calibration scenes as test scenes: the isotonic fit's own
-        # noise was most of the ECE (hold depth 0.064 with 1x, 0.043 with 3x).
+        # Five times as many calibration scenes as test scenes: the isotonic fit's own
+        # noise was most of the ECE (hold depth 0.064 with 1x, 0.043 with 3x), and with 3x
+        # the hold depth split's success rate still sat 4 points from the test split's
+        # (81.6 vs 85.6 %; 82.1 % with 5x, so the test split is the lucky one).
         target/release/quaygrasp eval --scenario "$scenario" --scenes "$scenes" --seed 11 \
-            --calibration-scenes $((3 * scenes)) \
+            --calibration-scenes $((5 * scenes)) \
             --mode "$mode" --out "$OUT/${scenario}_${mode}"
     done
 done

@@ -380,6 +380,76 @@ fn small_load_on_a_noisy_table_is_gripped_down_to_the_table() {
     );
 }
 
+/// A fused frame: the sensor lost a 0.3 m band round a load's sides (the
+/// holes a depth sensor leaves at depth edges) and the model's prediction,
+/// smooth across the edge, filled it with a ramp from the load's top down to
+/// the floor. The jaws must meet only what the sensor measured there, as on the
+/// sensor alone: as obstacles the ramp's points would hold the fingers short
+/// of the finger depth.
+#[test]
+fn filled_in_ramps_beside_a_load_do_not_block_the_jaws() {
+    let cam = nadir_camera(0.0, 0.0, 12.0, 300.0);
+    let b = SynthBox {
+        c: [0.3, -0.2],
+        half: [0.6, 0.9],
+        yaw: 0.0,
+        height: 1.0,
+    };
+    let mut depth = render_boxes(&cam, &[b]);
+    let band = 0.3;
+    let mut measured = vec![true; depth.data.len()];
+    for v in 0..cam.height {
+        for u in 0..cam.width {
+            let k = (v * cam.width + u) as usize;
+            // Distance outside the box's outline, on the floor.
+            let p = cam.pixel_to_world(u as f64, v as f64, 12.0);
+            let (dx, dy) = (
+                (p.x - b.c[0]).abs() - b.half[0],
+                (p.y - b.c[1]).abs() - b.half[1],
+            );
+            let out = dx.max(dy);
+            if out > 0.0 && out < band {
+                measured[k] = false;
+                depth.data[k] = (12.0 - b.height * (1.0 - out / band)) as f32;
+            }
+        }
+    }
+    let g = hold_gripper();
+    let plan_with = |valid: Option<&[bool]>| {
+        plan(&PlanRequest {
+            depth: &depth,
+            camera: &cam,
+            gripper: &g,
+            workspace: None,
+            floor_z: 0.0,
+            max_grasps: 5,
+            sensor_valid: valid,
+        })
+    };
+    let fused = plan_with(Some(&measured));
+    let top = fused
+        .grasps
+        .first()
+        .unwrap_or_else(|| panic!("{:?}", fused.diagnostics));
+    assert!(
+        b.contains(top.position[0], top.position[1]),
+        "{:?}",
+        top.position
+    );
+    assert!(
+        (top.features.grip_depth - g.finger_depth).abs() < 0.02,
+        "grip {} of {}",
+        top.features.grip_depth,
+        g.finger_depth
+    );
+    // The same depth taken as all measured: the ramps are real, and they block.
+    let trusted = plan_with(None);
+    assert!(trusted
+        .grasps
+        .first()
+        .is_none_or(|t| t.features.grip_depth < top.features.grip_depth - 0.05));
+}
+
 /// A cone of bulk at its 30° angle of repose whose apex lies beyond the
 /// camera's view (+x): the slope rises on out of the picture. A bite whose
 /// uphill jaw lies outside the view must not be sunk from the downhill jaw's

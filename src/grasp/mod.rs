@@ -562,7 +562,7 @@ pub fn plan(req: &PlanRequest) -> PlanOutput {
         max_opening: g.max_opening,
     };
     let seg = segment::segment(&hm, &h, &seg_params);
-    let obstacles = obstacle_map(&hm, &h, seg_params.min_height);
+    let obstacles = obstacle_map(&hm, &h, seg_params.min_height, &cloud, &point_cell);
     let params = Params {
         cell,
         sigma,
@@ -630,11 +630,41 @@ pub fn plan(req: &PlanRequest) -> PlanOutput {
 /// points, so the maximum over a jaw's footprint of many floor cells sits
 /// about 3σ above the floor: taken as an obstacle, it stops the fingers short
 /// of a load only a few σ tall (a nut on a bench, a low pallet in a hold).
-fn obstacle_map(hm: &HeightMap, h: &[f32], min_height: f32) -> HeightMap {
+///
+/// On fused frames (the model's prediction filling the sensor's holes) the
+/// jaws meet only what the sensor measured: a cell's highest measured point,
+/// and unknown where it holds filled-in depth alone, as on the sensor alone.
+/// The holes cluster at depth edges beside loads, where a prediction smooth
+/// across the edge paints a ramp up the load's side; as obstacles those ramps
+/// held the fingers short of the finger depth (hold rgbd `depth` failures).
+fn obstacle_map(
+    hm: &HeightMap,
+    h: &[f32],
+    min_height: f32,
+    cloud: &cloud::Cloud,
+    point_cell: &[u32],
+) -> HeightMap {
     let mut out = hm.clone();
-    for (top, &above) in out.top.iter_mut().zip(h) {
-        if above != UNKNOWN && above <= min_height {
-            *top -= above;
+    let fused = hm.count.iter().zip(&hm.measured).any(|(c, m)| c != m);
+    if fused {
+        // Observed cells restart from their measured points only.
+        for k in 0..out.len() {
+            if hm.count[k] > 0 {
+                out.top[k] = UNKNOWN;
+            }
+        }
+        for (i, &k) in point_cell.iter().enumerate() {
+            if k != segment::NONE && cloud.measured[i] {
+                let t = &mut out.top[k as usize];
+                *t = t.max(cloud.z[i]);
+            }
+        }
+    }
+    for (k, (top, &above)) in out.top.iter_mut().zip(h).enumerate() {
+        let seen = !fused || hm.count[k] == 0 || hm.measured[k] > 0;
+        if seen && above != UNKNOWN && above <= min_height {
+            // The floor within noise: the fitted plane's height.
+            *top = hm.top[k] - above;
         }
     }
     out
