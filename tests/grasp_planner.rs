@@ -450,6 +450,40 @@ fn filled_in_ramps_beside_a_load_do_not_block_the_jaws() {
         .is_none_or(|t| t.features.grip_depth < top.features.grip_depth - 0.05));
 }
 
+/// A square load whose four faces each have a tall neighbour right against
+/// their middle: jaws meeting the faces square-on collide, while jaws turned
+/// 30° would fit between the neighbours but close on the load's corners and
+/// twist it. No such corner pick may be offered.
+#[test]
+fn jaws_never_close_on_a_loads_corners() {
+    let cam = nadir_camera(0.0, 0.0, 12.0, 300.0);
+    let load = SynthBox {
+        c: [0.0, 0.0],
+        half: [0.5, 0.5],
+        yaw: 0.0,
+        height: 1.0,
+    };
+    let mut boxes = vec![load];
+    for (x, y) in [(0.72, 0.0), (-0.72, 0.0), (0.0, 0.72), (0.0, -0.72)] {
+        boxes.push(SynthBox {
+            c: [x, y],
+            half: [0.17, 0.17],
+            yaw: 0.0,
+            height: 1.5,
+        });
+    }
+    let depth = render_boxes(&cam, &boxes);
+    let out = plan_simple(&depth, &cam, &hold_gripper(), None, 0.0);
+    assert!(out.diagnostics.rejected.corner > 0, "{:?}", out.diagnostics);
+    for g in &out.grasps {
+        if load.contains(g.position[0], g.position[1]) {
+            let yaw = g.closing_axis[1].atan2(g.closing_axis[0]).to_degrees();
+            let off_face = yaw.rem_euclid(90.0).min(90.0 - yaw.rem_euclid(90.0));
+            assert!(off_face < 15.0, "closing at {yaw:.1} deg: {:?}", g.position);
+        }
+    }
+}
+
 /// A cone of bulk at its 30° angle of repose whose apex lies beyond the
 /// camera's view (+x): the slope rises on out of the picture. A bite whose
 /// uphill jaw lies outside the view must not be sunk from the downhill jaw's

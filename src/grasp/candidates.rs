@@ -32,6 +32,11 @@ const BLIND_CELLS: f64 = 0.71;
 /// noise sigmas: about the bias of an upper quantile of per-cell maxima.
 const MAX_TOP_CORRECTION_SIGMAS: f64 = 3.0;
 
+/// Largest width excess over a neighbouring yaw for jaws still taken to meet
+/// faces: above it they close on corners and twist the load as they close.
+/// Round loads (a drum on end) measure within noise of equal at every yaw.
+const MAX_FACE_SKEW: f64 = 0.06;
+
 /// Steepest top surface still proposed for a pick, radians (30°).
 pub const MAX_TOP_TILT: f64 = std::f64::consts::FRAC_PI_6;
 
@@ -186,6 +191,10 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
                 face_skew: ((w - nb) / w.max(1e-9)).max(0.0),
                 width_excess: ((w - w_min) / w_min.max(1e-9)).max(0.0),
             };
+            if shape.face_skew > MAX_FACE_SKEW {
+                rejected.corner += 1;
+                continue;
+            }
             if let Some(g) = evaluate(
                 ctx,
                 oi,

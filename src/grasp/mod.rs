@@ -274,6 +274,9 @@ pub struct RejectCounts {
     pub too_few_points: u32,
     /// Top surface too steep to be a load's top.
     pub tilted: u32,
+    /// Jaws that would close on corners rather than faces.
+    #[serde(default)]
+    pub corner: u32,
 }
 
 /// What the planner saw, for logs and tuning.

@@ -66,7 +66,13 @@ pub fn pick_confidence(f: &GraspFeatures) -> f64 {
     } else {
         1.0
     };
-    let depth = f.depth_ratio.clamp(0.0, 1.0).sqrt().max(0.2);
+    // Fingers short of their depth (or of 60 % of a shorter load's height)
+    // hold the load by its top edge only: it tips out as the jaws close.
+    let needed = (f.grip_depth / f.depth_ratio.max(1e-6)).min(0.6 * f.height);
+    let depth = (f.grip_depth / needed.max(1e-6))
+        .clamp(0.0, 1.0)
+        .powi(3)
+        .max(0.05);
     let width = if f.width_ratio > 0.95 { 0.75 } else { 1.0 };
     let face = (1.0 - f.face_skew).clamp(0.3, 1.0);
     let minor = 1.0 - 0.15 * f.width_excess.clamp(0.0, 1.0);
@@ -109,4 +115,37 @@ pub fn dig_confidence(f: &GraspFeatures) -> f64 {
         1.0
     };
     (0.95 * rank * depth * fill * valid * unknown * clear).clamp(0.0, 1.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A clean pick on a 1 m load with 0.5 m fingers, gripping `grip` deep.
+    fn pick(grip: f64, height: f64) -> GraspFeatures {
+        GraspFeatures {
+            noise_sigma: 0.02,
+            valid_share: 1.0,
+            opening_margin: 0.1,
+            grip_depth: grip,
+            depth_ratio: grip / 0.5,
+            width_ratio: 0.5,
+            points: 500,
+            height,
+            width_cells: 20.0,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn fingers_short_of_their_depth_lose_most_of_the_confidence() {
+        let full = pick_confidence(&pick(0.5, 1.0));
+        assert!(full > 0.8, "{full}");
+        // Half the finger depth on a load taller than it: the load hangs by its
+        // top edge.
+        assert!(pick_confidence(&pick(0.25, 1.0)) < 0.15 * full);
+        // On a load 0.4 m tall, 0.24 m (60 % of it) is a full grip.
+        let low = pick_confidence(&pick(0.24, 0.4));
+        assert!((low - full).abs() < 1e-9, "{low} vs {full}");
+    }
 }
