@@ -44,6 +44,10 @@ pub const MAX_TOP_TILT: f64 = std::f64::consts::FRAC_PI_6;
 struct ObjectFit {
     /// Least-squares plane of the top-layer points (residual, tilt).
     plane: PlaneFit,
+    /// Tilt of a plane through the layer's cells (each cell's highest point),
+    /// radians. An oblique view's points on a load's sides fall inside the
+    /// layer and tilt the point plane; the cells' tops stay on the top face.
+    cell_tilt: f64,
     /// Principal axes in xy (fallback closing direction, spread for tilt tests).
     axes: PrincipalAxes,
     /// Mean top-layer point: the reference for extents and the grasp centre.
@@ -112,6 +116,7 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
             let centroid = m.centroid();
             Some(ObjectFit {
                 plane: m.plane()?,
+                cell_tilt: 0.0,
                 axes: m.axes()?,
                 centroid,
                 points: m.count() as u32,
@@ -120,6 +125,16 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
             })
         })
         .collect();
+    let mut fits = fits;
+    for (f, o) in fits.iter_mut().zip(objs) {
+        let Some(f) = f else { continue };
+        let mut cm = Moments::with_origin(f.centroid);
+        for &c in &o.cells {
+            let (x, y) = hm.centre(c as usize);
+            cm.add(x, y, hm.top[c as usize] as f64);
+        }
+        f.cell_tilt = cm.plane().map_or(f.plane.tilt(), |p| p.tilt());
+    }
 
     // Pass 2: extents along and across each yaw's closing axis. The first
     // yaw closes across the layer's narrowest direction (from its convex
@@ -247,8 +262,9 @@ fn evaluate(
     // A load's top is near level; a steep "top" is a slope of material or
     // structure, and jaws closing on it would slide. Small noisy patches
     // fit arbitrary tilts, so only a rise well above the noise counts.
-    let rise = f.plane.tilt().tan() * (12.0 * f.axes.var_major).sqrt();
-    if f.plane.tilt() > MAX_TOP_TILT && rise > 6.0 * p.sigma {
+    let tilt = f.plane.tilt().min(f.cell_tilt);
+    let rise = tilt.tan() * (12.0 * f.axes.var_major).sqrt();
+    if tilt > MAX_TOP_TILT && rise > 6.0 * p.sigma {
         rejected.tilted += 1;
         return None;
     }

@@ -559,7 +559,7 @@ pub fn plan(req: &PlanRequest) -> PlanOutput {
     let seg_params = SegmentParams {
         min_height: (3.0 * sigma).max(0.003 * range) as f32,
         max_step: max_step as f32,
-        min_cells: 6,
+        min_cells: 4,
         layer_depth: fd.max(4.0 * sigma) as f32,
         sigma: sigma as f32,
         max_opening: g.max_opening,

@@ -1,7 +1,8 @@
 //! Segmentation of the height map into what can be grasped.
 //!
 //! 1. Foreground: cells standing clear of the floor plane by more than the
-//!    noise allows.
+//!    noise allows, alone or together with a 2×2 block around them (small
+//!    loads only a few σ tall).
 //! 2. Segments: 8-connected components of the foreground, where neighbours
 //!    join only if their heights differ by less than a step threshold; a
 //!    stack's tiers and touching loads of different height fall apart here.
@@ -17,7 +18,7 @@
 //!    separate maxima (a second load beside the first) become new objects.
 
 use super::fit::Moments;
-use super::heightmap::HeightMap;
+use super::heightmap::{HeightMap, UNKNOWN};
 
 /// Label of a cell or point that belongs to nothing.
 pub const NONE: u32 = u32::MAX;
@@ -139,10 +140,44 @@ fn neighbours(hm: &HeightMap, k: usize) -> impl Iterator<Item = usize> {
         })
 }
 
+/// Cells standing clear of the floor: above `min_height` (3σ), or above
+/// half of it where one of the four 2×2 blocks holding the cell averages
+/// above half of it too (3σ of a 2×2 mean). A load a few σ tall that covers
+/// only a few cells (a nut on a bench seen from 2 m) rarely clears 3σ in
+/// every cell, but its cells together do; bare floor seldom passes both.
+fn foreground(hm: &HeightMap, h: &[f32], min_height: f32) -> Vec<bool> {
+    let half = 0.5 * min_height;
+    let (nx, ny) = (hm.nx, hm.ny);
+    let at = |i: usize, j: usize| h[j * nx + i];
+    let block_mean = |i: usize, j: usize| -> Option<f32> {
+        let v = [at(i, j), at(i + 1, j), at(i, j + 1), at(i + 1, j + 1)];
+        v.iter()
+            .all(|&x| x != UNKNOWN)
+            .then(|| v.iter().sum::<f32>() / 4.0)
+    };
+    (0..h.len())
+        .map(|k| {
+            let v = h[k];
+            if v > min_height {
+                return true;
+            }
+            if !(v > half) {
+                return false;
+            }
+            let (i, j) = (k % nx, k / nx);
+            let is = i.saturating_sub(1)..=i.min(nx.saturating_sub(2));
+            is.flat_map(|a| {
+                (j.saturating_sub(1)..=j.min(ny.saturating_sub(2))).map(move |b| (a, b))
+            })
+            .any(|(a, b)| block_mean(a, b).is_some_and(|m| m > half))
+        })
+        .collect()
+}
+
 /// Segments the map; `h` holds each cell's height above the floor plane.
 pub fn segment(hm: &HeightMap, h: &[f32], p: &SegmentParams) -> Segmentation {
     let n = hm.len();
-    let fg: Vec<bool> = h.iter().map(|&v| v > p.min_height).collect();
+    let fg = foreground(hm, h, p.min_height);
     let mut parent: Vec<u32> = (0..n as u32).collect();
     let nx = hm.nx;
     for k in 0..n {
@@ -386,5 +421,59 @@ fn peel(hm: &HeightMap, h: &[f32], p: &SegmentParams, seg: &mut Segmentation) {
         } else {
             covered as f64 / rim as f64
         };
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+
+    /// A 40 × 40 map of 1 cm cells over the floor z = 0 with noise σ, and the
+    /// heights above the floor.
+    fn noisy_floor(sigma: f32, seed: u64) -> (HeightMap, Vec<f32>) {
+        let mut hm = HeightMap::new(0.0, 0.0, 0.01, 40, 40).expect("grid");
+        let mut rng = Rng::new(seed);
+        for k in 0..hm.len() {
+            hm.insert(k, sigma * rng.normal() as f32, true);
+        }
+        let h = hm.top.clone();
+        (hm, h)
+    }
+
+    #[test]
+    fn a_small_load_a_few_sigma_tall_is_foreground_and_bare_floor_is_not() {
+        let sigma = 0.002;
+        let min_height = 3.0 * sigma;
+        let params = SegmentParams {
+            min_height,
+            max_step: 4.0 * sigma,
+            min_cells: 4,
+            layer_depth: 0.03,
+            sigma,
+            max_opening: 0.085,
+        };
+        let (mut detected, mut speckle) = (0, 0);
+        for seed in 0..20 {
+            let (hm, mut h) = noisy_floor(sigma, seed);
+            // A 3 x 3-cell load 2.5 sigma tall: below 3 sigma in most of its cells.
+            for j in 18..21 {
+                for i in 18..21 {
+                    h[j * 40 + i] += 2.5 * sigma;
+                }
+            }
+            let fg = foreground(&hm, &h, min_height);
+            let load = (18..21)
+                .flat_map(|j| (18..21).map(move |i| j * 40 + i))
+                .filter(|&k| fg[k])
+                .count();
+            detected += (load >= 4) as usize;
+            let (bare_map, bare) = noisy_floor(sigma, seed + 100);
+            speckle += segment(&bare_map, &bare, &params).segments.len();
+        }
+        // Cell by cell at 3 sigma the load would show 4+ cells in about 1 of 20 maps.
+        assert!(detected >= 15, "{detected} of 20");
+        // Bare floor: stray cells (about 0.4 %) stay too scattered to form a segment.
+        assert!(speckle <= 1, "{speckle} segments on 20 bare floors");
     }
 }
