@@ -484,6 +484,33 @@ fn jaws_never_close_on_a_loads_corners() {
     }
 }
 
+/// Flying pixels at a depth edge that spans two pixels: two mixed returns side
+/// by side, or one mixed return beside a lost one. Neither may survive
+/// back-projection: they float in the air beside the load, and as obstacles
+/// they held the jaws far above the floor (hold `depth` failures).
+#[test]
+fn flying_pixels_across_a_two_pixel_edge_are_dropped() {
+    let cam = nadir_camera(0.0, 0.0, 10.0, 300.0);
+    let mut data = vec![10.0f32; 320 * 240];
+    for v in 0..240 {
+        for u in 100..200 {
+            data[v * 320 + u] = 9.0; // a load 1 m tall
+        }
+        // Right edge: two mixed returns. Left edge: one mixed beside a hole.
+        data[v * 320 + 200] = 9.35;
+        data[v * 320 + 201] = 9.7;
+        data[v * 320 + 99] = 9.5;
+        data[v * 320 + 98] = 0.0;
+    }
+    let depth = DepthImage::new(320, 240, data);
+    let cloud = quaygrasp::grasp::cloud::back_project(&depth, &cam, None, |_, _, _| true);
+    let floating = cloud.z.iter().filter(|&&z| z > 0.05 && z < 0.95).count();
+    assert_eq!(floating, 0, "{floating} points in mid-air");
+    // The load's top and the floor stay.
+    assert!(cloud.z.iter().filter(|&&z| z > 0.95).count() > 90 * 240);
+    assert!(cloud.z.iter().filter(|&&z| z < 0.05).count() > 200 * 240);
+}
+
 /// A cone of bulk at its 30° angle of repose whose apex lies beyond the
 /// camera's view (+x): the slope rises on out of the picture. A bite whose
 /// uphill jaw lies outside the view must not be sunk from the downhill jaw's
