@@ -558,6 +558,7 @@ pub fn plan(req: &PlanRequest) -> PlanOutput {
     let fd = g.finger_depth;
     let seg_params = SegmentParams {
         min_height: (3.0 * sigma).max(0.003 * range) as f32,
+        min_block_height: (1.5 * sigma).max(0.003 * range) as f32,
         max_step: max_step as f32,
         min_cells: 4,
         layer_depth: fd.max(4.0 * sigma) as f32,

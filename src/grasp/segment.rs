@@ -30,6 +30,10 @@ const FLANK: u32 = 1 << 31;
 pub struct SegmentParams {
     /// Height above the floor plane a cell needs to be foreground.
     pub min_height: f32,
+    /// Height a cell and the 2×2 block around it need to be foreground
+    /// together: the noise part of `min_height` halved (a block's mean has
+    /// half the noise), the rest kept (smooth depth errors do not average out).
+    pub min_block_height: f32,
     /// Largest height step between neighbours of one segment.
     pub max_step: f32,
     /// Smallest segment or object, in cells (noise specks are smaller).
@@ -141,12 +145,12 @@ fn neighbours(hm: &HeightMap, k: usize) -> impl Iterator<Item = usize> {
 }
 
 /// Cells standing clear of the floor: above `min_height` (3σ), or above
-/// half of it where one of the four 2×2 blocks holding the cell averages
-/// above half of it too (3σ of a 2×2 mean). A load a few σ tall that covers
+/// `min_block_height` (1.5σ) where one of the four 2×2 blocks holding the cell
+/// averages above it too (3σ of a 2×2 mean). A load a few σ tall that covers
 /// only a few cells (a nut on a bench seen from 2 m) rarely clears 3σ in
 /// every cell, but its cells together do; bare floor seldom passes both.
-fn foreground(hm: &HeightMap, h: &[f32], min_height: f32) -> Vec<bool> {
-    let half = 0.5 * min_height;
+fn foreground(hm: &HeightMap, h: &[f32], min_height: f32, min_block_height: f32) -> Vec<bool> {
+    let half = min_block_height.min(min_height);
     let (nx, ny) = (hm.nx, hm.ny);
     let at = |i: usize, j: usize| h[j * nx + i];
     let block_mean = |i: usize, j: usize| -> Option<f32> {
@@ -177,7 +181,7 @@ fn foreground(hm: &HeightMap, h: &[f32], min_height: f32) -> Vec<bool> {
 /// Segments the map; `h` holds each cell's height above the floor plane.
 pub fn segment(hm: &HeightMap, h: &[f32], p: &SegmentParams) -> Segmentation {
     let n = hm.len();
-    let fg = foreground(hm, h, p.min_height);
+    let fg = foreground(hm, h, p.min_height, p.min_block_height);
     let mut parent: Vec<u32> = (0..n as u32).collect();
     let nx = hm.nx;
     for k in 0..n {
@@ -447,6 +451,7 @@ mod tests {
         let min_height = 3.0 * sigma;
         let params = SegmentParams {
             min_height,
+            min_block_height: 0.5 * min_height,
             max_step: 4.0 * sigma,
             min_cells: 4,
             layer_depth: 0.03,
@@ -462,7 +467,7 @@ mod tests {
                     h[j * 40 + i] += 2.5 * sigma;
                 }
             }
-            let fg = foreground(&hm, &h, min_height);
+            let fg = foreground(&hm, &h, min_height, 0.5 * min_height);
             let load = (18..21)
                 .flat_map(|j| (18..21).map(move |i| j * 40 + i))
                 .filter(|&k| fg[k])
