@@ -165,7 +165,7 @@ fn foreground(hm: &HeightMap, h: &[f32], min_height: f32, min_block_height: f32)
             if v > min_height {
                 return true;
             }
-            if !(v > half) {
+            if v.is_nan() || v <= half {
                 return false;
             }
             let (i, j) = (k % nx, k / nx);
