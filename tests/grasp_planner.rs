@@ -96,6 +96,25 @@ fn hold_gripper() -> GripperSpec {
     }
 }
 
+/// The planner with per-pixel sensor validity and no workspace (floor z = 0).
+fn plan_measured(
+    depth: &DepthImage,
+    cam: &CameraModel,
+    g: &GripperSpec,
+    valid: Option<&[bool]>,
+    max_grasps: usize,
+) -> PlanOutput {
+    plan(&PlanRequest {
+        depth,
+        camera: cam,
+        gripper: g,
+        workspace: None,
+        floor_z: 0.0,
+        max_grasps,
+        sensor_valid: valid,
+    })
+}
+
 fn plan_simple(
     depth: &DepthImage,
     cam: &CameraModel,
@@ -415,17 +434,7 @@ fn filled_in_ramps_beside_a_load_do_not_block_the_jaws() {
         }
     }
     let g = hold_gripper();
-    let plan_with = |valid: Option<&[bool]>| {
-        plan(&PlanRequest {
-            depth: &depth,
-            camera: &cam,
-            gripper: &g,
-            workspace: None,
-            floor_z: 0.0,
-            max_grasps: 5,
-            sensor_valid: valid,
-        })
-    };
+    let plan_with = |valid: Option<&[bool]>| plan_measured(&depth, &cam, &g, valid, 5);
     let fused = plan_with(Some(&measured));
     let top = fused
         .grasps
@@ -823,17 +832,7 @@ fn sensor_valid_share_lowers_confidence() {
     };
     let depth = render_boxes(&cam, &[b]);
     let g = hold_gripper();
-    let run = |valid: Option<&[bool]>| {
-        plan(&PlanRequest {
-            depth: &depth,
-            camera: &cam,
-            gripper: &g,
-            workspace: None,
-            floor_z: 0.0,
-            max_grasps: 3,
-            sensor_valid: valid,
-        })
-    };
+    let run = |valid: Option<&[bool]>| plan_measured(&depth, &cam, &g, valid, 3);
     let measured = run(Some(&vec![true; 320 * 240]));
     let predicted = run(Some(&vec![false; 320 * 240]));
     let (m, p) = (&measured.grasps[0], &predicted.grasps[0]);

@@ -107,16 +107,23 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
     let fits: Vec<Option<ObjectFit>> = moments
         .iter()
         .zip(&edge_points)
-        .map(|(m, &e)| {
+        .zip(objs)
+        .map(|((m, &e), o)| {
             if m.count() < 5 {
                 return None;
             }
             // A compact blob of n points has a rim of about 4√n of them.
             let rim = 4.0 * (m.count() as f64).sqrt();
             let centroid = m.centroid();
+            let plane = m.plane()?;
+            let mut cells = Moments::with_origin(centroid);
+            for &c in &o.cells {
+                let (x, y) = hm.centre(c as usize);
+                cells.add(x, y, hm.top[c as usize] as f64);
+            }
             Some(ObjectFit {
-                plane: m.plane()?,
-                cell_tilt: 0.0,
+                plane,
+                cell_tilt: cells.plane().map_or(plane.tilt(), |p| p.tilt()),
                 axes: m.axes()?,
                 centroid,
                 points: m.count() as u32,
@@ -125,16 +132,6 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
             })
         })
         .collect();
-    let mut fits = fits;
-    for (f, o) in fits.iter_mut().zip(objs) {
-        let Some(f) = f else { continue };
-        let mut cm = Moments::with_origin(f.centroid);
-        for &c in &o.cells {
-            let (x, y) = hm.centre(c as usize);
-            cm.add(x, y, hm.top[c as usize] as f64);
-        }
-        f.cell_tilt = cm.plane().map_or(f.plane.tilt(), |p| p.tilt());
-    }
 
     // Pass 2: extents along and across each yaw's closing axis. The first
     // yaw closes across the layer's narrowest direction (from its convex
