@@ -399,6 +399,57 @@ fn small_load_on_a_noisy_table_is_gripped_down_to_the_table() {
     );
 }
 
+/// A drill bit on a bench: a rod 8 mm tall and wide, only about 3σ of the
+/// sensor's noise. The plane under the jaws is fitted to cell maxima, which
+/// noise lifts ~0.8σ above the table; the fingertips must go down to the table
+/// itself (else the grip on so low a load is too shallow to be proposed), and
+/// the jaws must centre on the rod, not on the noisy cells beside it.
+#[test]
+fn a_rod_a_few_sigma_tall_is_gripped_to_the_table_and_centred() {
+    let cam = nadir_camera(0.0, 0.0, 1.0, 300.0);
+    let sigma = 0.0025;
+    let rod = SynthBox {
+        c: [0.03, 0.02],
+        half: [0.06, 0.004],
+        yaw: 0.4,
+        height: 0.008,
+    };
+    let bench = GripperSpec {
+        max_opening: 0.085,
+        jaw_width: 0.022,
+        finger_depth: 0.025,
+        jaw_thickness: 0.008,
+    };
+    let (mut low_tips, mut centred) = (0, 0);
+    let draws = 20;
+    for seed in 0..draws {
+        let mut depth = render_boxes(&cam, &[rod]);
+        let mut rng = quaygrasp::rng::Rng::new(100 + seed);
+        for z in &mut depth.data {
+            *z += (sigma * rng.normal()) as f32;
+        }
+        let out = plan_simple(&depth, &cam, &bench, None, 0.0);
+        let Some(g) = out.grasps.first() else {
+            continue;
+        };
+        let tip = g.position[2] - g.features.grip_depth / 2.0;
+        if tip < 0.05 * bench.finger_depth + 0.4 * sigma {
+            low_tips += 1;
+        }
+        // Offset across the rod, within the judge's stable share of its width.
+        let (s, c) = rod.yaw.sin_cos();
+        let across = -s * (g.position[0] - rod.c[0]) + c * (g.position[1] - rod.c[1]);
+        if across.abs() <= 0.2 * 2.0 * rod.half[1] {
+            centred += 1;
+        }
+    }
+    assert!(
+        low_tips >= 16,
+        "fingertips down to the table in {low_tips}/{draws}"
+    );
+    assert!(centred >= 18, "centred on the rod in {centred}/{draws}");
+}
+
 /// A fused frame: the sensor lost a 0.3 m band round a load's sides (the
 /// holes a depth sensor leaves at depth edges) and the model's prediction,
 /// smooth across the edge, filled it with a ramp from the load's top down to

@@ -160,6 +160,12 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
         })
         .collect();
     let mut ext = vec![[f64::MAX, f64::MIN, f64::MAX, f64::MIN]; objs.len() * YAW_SAMPLES];
+    // Per closing axis, the height²-weighted mean position of a low load's
+    // points (Σw·s, Σw): the jaws centre on it. Cells beside a load only a
+    // few σ tall pass the foreground test by noise, at random, and move the
+    // extent's midpoint by millimetres; their weight is small.
+    let mut weighted = vec![[0.0f64; 2]; objs.len() * YAW_SAMPLES];
+    let low = (6.0 * ctx.params.sigma) as f32;
     for i in 0..cloud.len() {
         let Some(o) = layer_of(i) else { continue };
         let Some(f) = &fits[o] else { continue };
@@ -167,6 +173,12 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
             cloud.x[i] as f64 - f.centroid[0],
             cloud.y[i] as f64 - f.centroid[1],
         );
+        let w = if objs[o].top_h <= low {
+            let (x, y) = (cloud.x[i] as f64, cloud.y[i] as f64);
+            (cloud.z[i] as f64 - floor.z_at(x, y)).max(0.0).powi(2)
+        } else {
+            0.0
+        };
         for (k, d) in dirs[o].iter().enumerate() {
             let s = dx * d[0] + dy * d[1];
             let t = -dx * d[1] + dy * d[0];
@@ -175,6 +187,9 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
             e[1] = e[1].max(s);
             e[2] = e[2].min(t);
             e[3] = e[3].max(t);
+            let m = &mut weighted[o * YAW_SAMPLES + k];
+            m[0] += w * s;
+            m[1] += w;
         }
     }
 
@@ -207,6 +222,12 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
                 rejected.corner += 1;
                 continue;
             }
+            let m = weighted[oi * YAW_SAMPLES + k];
+            let mid = if m[1] > 0.0 {
+                m[0] / m[1]
+            } else {
+                0.5 * (e[0] + e[1])
+            };
             if let Some(g) = evaluate(
                 ctx,
                 oi,
@@ -215,6 +236,7 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
                 f,
                 dirs[oi][k],
                 e,
+                mid,
                 shape,
                 rejected,
             ) {
@@ -247,6 +269,7 @@ fn evaluate(
     f: &ObjectFit,
     axis: [f64; 2],
     e: [f64; 4],
+    mid: f64,
     shape: Shape,
     rejected: &mut RejectCounts,
 ) -> Option<Grasp> {
@@ -270,7 +293,6 @@ fn evaluate(
         rejected.too_wide += 1;
         return None;
     }
-    let mid = 0.5 * (e[0] + e[1]);
     let centre = [f.centroid[0] + axis[0] * mid, f.centroid[1] + axis[1] * mid];
     let opening = (width + 2.0 * p.clearance).min(g.max_opening);
     // The height map's top is an upper quantile of per-cell maxima, so sensor

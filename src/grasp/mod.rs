@@ -350,7 +350,7 @@ pub(crate) struct Context<'a> {
     pub hm: &'a HeightMap,
     /// What the jaws can meet on the way down: [`Context::hm`] with every
     /// background cell (not clear of the floor by the foreground threshold)
-    /// lowered to the floor plane ([`obstacle_map`]).
+    /// lowered to the floor's surface ([`obstacle_map`]).
     pub obstacles: &'a HeightMap,
     /// The fitted floor plane.
     pub floor: fit::PlaneFit,
@@ -630,10 +630,12 @@ pub fn plan(req: &PlanRequest) -> PlanOutput {
 
 /// The height map as the jaws meet it: cells standing less than `min_height`
 /// (the foreground threshold) above the floor are the floor, within noise, and
-/// get the fitted plane's height. Each cell keeps the highest of its noisy
-/// points, so the maximum over a jaw's footprint of many floor cells sits
-/// about 3σ above the floor: taken as an obstacle, it stops the fingers short
-/// of a load only a few σ tall (a nut on a bench, a low pallet in a hold).
+/// get the fitted plane's height less the noise's lift of cell maxima. Each
+/// cell keeps the highest of its noisy points, so the maximum over a jaw's
+/// footprint of many floor cells sits about 3σ above the floor: taken as an
+/// obstacle, it stops the fingers short of a load only a few σ tall (a nut on
+/// a bench, a low pallet in a hold). The plane itself, fitted to those maxima,
+/// stands ~0.8σ up, which a drill bit 3σ tall cannot spare.
 ///
 /// On fused frames (the model's prediction filling the sensor's holes) the
 /// jaws meet only what the sensor measured: a cell's highest measured point,
@@ -664,11 +666,27 @@ fn obstacle_map(
             }
         }
     }
-    for (k, (top, &above)) in out.top.iter_mut().zip(h).enumerate() {
+    let background = |k: usize| h[k] != UNKNOWN && h[k] <= min_height;
+    // The plane is fitted to cell maxima, which noise lifts above the surface;
+    // the fingertips meet the surface itself. Its lift is the mean excess of a
+    // background cell's maximum over the cell's points.
+    let (mut excess, mut points) = (0.0f64, 0u32);
+    for (i, &k) in point_cell.iter().enumerate() {
+        if k != segment::NONE && background(k as usize) && (!fused || cloud.measured[i]) {
+            excess += (hm.top[k as usize] - cloud.z[i]) as f64;
+            points += 1;
+        }
+    }
+    let lift = if points > 0 {
+        (excess / points as f64) as f32
+    } else {
+        0.0
+    };
+    for (k, top) in out.top.iter_mut().enumerate() {
         let seen = !fused || hm.count[k] == 0 || hm.measured[k] > 0;
-        if seen && above != UNKNOWN && above <= min_height {
-            // The floor within noise: the fitted plane's height.
-            *top = hm.top[k] - above;
+        if seen && background(k) {
+            // The floor within noise: the fitted plane's height, less its lift.
+            *top = hm.top[k] - h[k] - lift;
         }
     }
     out
