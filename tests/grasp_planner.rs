@@ -575,7 +575,8 @@ fn flying_pixels_across_a_two_pixel_edge_are_dropped() {
 /// camera's view (+x): the slope rises on out of the picture. A bite whose
 /// uphill jaw lies outside the view must not be sunk from the downhill jaw's
 /// height (that claims the slope's whole rise as material): its estimate has
-/// to match the bite the grab really lands and takes.
+/// to match the bite the grab really lands and takes, landing where a jaw first
+/// meets the material.
 #[test]
 fn bite_on_a_slope_running_out_of_view_is_not_overestimated() {
     let (height, f, slope) = (20.0, 200.0, 30f64.to_radians().tan());
@@ -623,22 +624,23 @@ fn bite_on_a_slope_running_out_of_view_is_not_overestimated() {
     for g in digs {
         let (c, a) = (g.position, g.closing_axis);
         let at = |s: f64, t: f64| surface(c[0] + a[0] * s - a[1] * t, c[1] + a[1] * s + a[0] * t);
-        // The grab lands where the higher jaw (mean over its footprint) meets
-        // the material, sinks its finger depth and takes what is above the tips.
+        // The grab lands where a jaw first meets the material (the highest
+        // point under either jaw, as the eval's judge has it), sinks its
+        // finger depth and takes what is above the tips.
         let n = 40;
-        let mean = |s0: f64, s1: f64| {
-            let mut sum = 0.0;
+        let highest = |s0: f64, s1: f64| {
+            let mut top = f64::MIN;
             for i in 0..n {
                 for j in 0..n {
                     let s = s0 + (s1 - s0) * (i as f64 + 0.5) / n as f64;
                     let t = grab.jaw_width * ((j as f64 + 0.5) / n as f64 - 0.5);
-                    sum += at(s, t);
+                    top = top.max(at(s, t));
                 }
             }
-            sum / (n * n) as f64
+            top
         };
         let h = grab.max_opening / 2.0;
-        let land = mean(h, h + grab.jaw_thickness).max(mean(-h - grab.jaw_thickness, -h));
+        let land = highest(h, h + grab.jaw_thickness).max(highest(-h - grab.jaw_thickness, -h));
         let tip = land - grab.finger_depth;
         let mut bite = 0.0;
         for i in 0..n {

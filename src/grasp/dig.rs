@@ -11,7 +11,7 @@
 //!   half a grab opening apart: a peak at the edge of the allowed region is
 //!   often a slope that rises on out of it, where a bite takes little;
 //! - four yaws are tried per candidate and the one with the largest bite
-//!   kept. The grab lands where its higher jaw meets the material, sinks
+//!   kept. The grab lands where a jaw first meets the material, sinks
 //!   `finger_depth` and closes; the bite is the material above the jaw tips
 //!   inside the open footprint (opening × jaw width), see [`Bite`];
 //! - the best-scoring bites at least one grab opening apart are returned.
@@ -199,17 +199,29 @@ fn segment_digs(ctx: &Context, si: u32, id: u32, rejected: &mut RejectCounts) ->
     out
 }
 
-/// Mean known height under a rectangle, if at least half its cells are known.
-fn mean_top(hm: &super::heightmap::HeightMap, r: &Rect) -> Option<f64> {
-    let (mut n, mut known, mut sum) = (0u32, 0u32, 0f64);
+/// Known heights under a jaw's footprint, if at least half its cells are known.
+#[derive(Debug, Clone, Copy)]
+struct JawGround {
+    /// Mean cell top.
+    mean: f64,
+    /// Highest cell top: where the jaw first meets the material.
+    max: f64,
+}
+
+fn jaw_ground(hm: &super::heightmap::HeightMap, r: &Rect) -> Option<JawGround> {
+    let (mut n, mut known, mut sum, mut max) = (0u32, 0u32, 0f64, f64::MIN);
     hm.for_cells_in(r, |c| {
         n += 1;
         if hm.known(c) {
             known += 1;
             sum += hm.top[c] as f64;
+            max = max.max(hm.top[c] as f64);
         }
     });
-    (known > 0 && 2 * known >= n).then(|| sum / known as f64)
+    (known > 0 && 2 * known >= n).then(|| JawGround {
+        mean: sum / known as f64,
+        max,
+    })
 }
 
 /// One yaw's bite: the open grab is lowered until a jaw rests on the
@@ -268,8 +280,12 @@ fn bite(ctx: &Context, centre: [f64; 2], level: f64, range: (f64, f64), id: u32)
         // then decides, and the unseen share lowers the confidence. Material
         // stands no steeper than its angle of repose (< 45°), so a jaw
         // footprint far below the centre's level is a hole in the data.
-        let seen = match (mean_top(hm, &jaws[0].rect), mean_top(hm, &jaws[1].rect)) {
-            (Some(a), Some(b)) => a.max(b),
+        // A jaw comes to rest on the highest material under it, not on its
+        // mean: lumps and ridges stop it early. The highest cell, less the
+        // noise a maximum of many cells gathers.
+        let rest = |j: JawGround| (j.max - 2.0 * p.sigma).max(j.mean);
+        let seen = match (jaw_ground(hm, &jaws[0].rect), jaw_ground(hm, &jaws[1].rect)) {
+            (Some(a), Some(b)) => rest(a).max(rest(b)),
             // One jaw over unseen ground (outside the view, behind a cone, a
             // sensor hole): the surface is taken to go on as it does through
             // the centre, i.e. the seen jaw mirrored through the centre's
@@ -277,7 +293,7 @@ fn bite(ctx: &Context, centre: [f64; 2], level: f64, range: (f64, f64), id: u32)
             // uphill side, which lands the grab early and shrinks the bite.
             // Trusting the seen jaw alone would sink a grab straddling a
             // slope that runs out of view by the whole slope's rise.
-            (Some(a), None) | (None, Some(a)) => a.max(2.0 * level - a),
+            (Some(a), None) | (None, Some(a)) => rest(a).max(2.0 * level - a.mean),
             (None, None) => continue,
         };
         let landing = seen.max(level - mo / 2.0);

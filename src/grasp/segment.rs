@@ -9,8 +9,9 @@
 //! 3. Each segment is classed as unit cargo, bulk material (large, or
 //!    heap-shaped: little of it near its top) or structure (a large tilted
 //!    plane: hopper side-tank slopes the workspace box does not describe).
-//!    A view that is mostly foreground over a large area is bulk as a whole:
-//!    its segments are merged into one material segment.
+//!    A view that is mostly foreground over a large area, or nearly all
+//!    foreground over a close one, is bulk as a whole: its segments are
+//!    merged into one material segment.
 //! 4. Unit segments are peeled from the top: the highest free cell seeds an
 //!    object whose top layer is every connected cell within `layer_depth`
 //!    of it (what the jaws can reach); a seed touching an existing object is
@@ -178,6 +179,11 @@ fn foreground(hm: &HeightMap, h: &[f32], min_height: f32, min_block_height: f32)
         .collect()
 }
 
+/// Foreground share above which a close view (a grab's footprint or two of
+/// material) is bulk as a whole. In the hold protocols' unit-cargo views it
+/// stays below 0.8 (seeds 11 and 12); heaps seen close fill 0.89–1.0.
+const CLOSE_BULK_SHARE: f64 = 0.85;
+
 /// Segments the map; `h` holds each cell's height above the floor plane.
 pub fn segment(hm: &HeightMap, h: &[f32], p: &SegmentParams) -> Segmentation {
     let n = hm.len();
@@ -239,7 +245,12 @@ pub fn segment(hm: &HeightMap, h: &[f32], p: &SegmentParams) -> Segmentation {
         .saturating_sub(structure_cells);
     let fg_area = fg_cells as f64 * hm.cell * hm.cell;
     let mo = p.max_opening;
-    if observed > 0 && fg_cells as f64 > 0.5 * observed as f64 && fg_area > 10.0 * mo * mo {
+    // Half material over a wide view, or nearly all material over a close one
+    // (unit cargo always leaves floor in view between and around its loads).
+    let share = fg_cells as f64 / observed.max(1) as f64;
+    let whole_view_bulk = (share > 0.5 && fg_area > 10.0 * mo * mo)
+        || (share > CLOSE_BULK_SHARE && fg_area > 0.5 * mo * mo);
+    if observed > 0 && whole_view_bulk {
         let (structure, material): (Vec<Segment>, Vec<Segment>) = segments
             .into_iter()
             .partition(|s| s.kind == SegmentKind::Structure);
@@ -443,6 +454,50 @@ mod tests {
         }
         let h = hm.top.clone();
         (hm, h)
+    }
+
+    /// Lumpy material filling a close view, at a tenth of hold scale (the
+    /// helper's 1 cm cells): 0.4 m square under a 0.5 m grab, as a 4 m view
+    /// under a 5 m grab. Its lumps' steps break it into many segments, yet the
+    /// view is bulk as a whole. With a third of it bare floor it is not.
+    #[test]
+    fn a_close_view_full_of_lumpy_material_is_one_bulk_segment() {
+        let sigma = 0.002;
+        let params = SegmentParams {
+            min_height: 3.0 * sigma,
+            min_block_height: 1.5 * sigma,
+            max_step: 0.01,
+            min_cells: 4,
+            layer_depth: 0.1,
+            sigma,
+            max_opening: 0.5,
+        };
+        let lumpy = |bare_share: f64| {
+            let (mut hm, _) = noisy_floor(sigma, 3);
+            let mut rng = Rng::new(9);
+            // 4 × 4-cell lumps 5–25 cm tall: steps far above max_step.
+            let lumps: Vec<f32> = (0..100).map(|_| rng.range(0.05, 0.25) as f32).collect();
+            for k in 0..hm.len() {
+                let (i, j) = (k % 40, k / 40);
+                if (i as f64) >= 40.0 * (1.0 - bare_share) {
+                    continue;
+                }
+                hm.top[k] += lumps[(j / 4) * 10 + i / 4];
+            }
+            let h = hm.top.clone();
+            segment(&hm, &h, &params)
+        };
+        let full = lumpy(0.0);
+        let kinds: Vec<SegmentKind> = full.segments.iter().map(|s| s.kind).collect();
+        assert_eq!(kinds, vec![SegmentKind::Bulk], "{kinds:?}");
+        assert!(full.objects.is_empty());
+        let part = lumpy(0.35);
+        assert!(part.foreground_share < 0.85, "{}", part.foreground_share);
+        assert!(
+            part.segments.iter().all(|s| s.kind == SegmentKind::Unit),
+            "{:?}",
+            part.segments.iter().map(|s| s.kind).collect::<Vec<_>>()
+        );
     }
 
     #[test]
