@@ -94,8 +94,11 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
     // Top-layer points on the image's outermost pixels: the object runs out of view.
     let mut edge_points = vec![0u32; objs.len()];
     let (w, h) = (ctx.camera.width as usize, ctx.camera.height as usize);
+    // (point, object) of every top-layer point, for the later passes.
+    let mut layer_points: Vec<(u32, u32)> = Vec::new();
     for i in 0..cloud.len() {
         if let Some(o) = layer_of(i) {
+            layer_points.push((i as u32, o as u32));
             moments[o].add(cloud.x[i] as f64, cloud.y[i] as f64, cloud.z[i] as f64);
             let px = cloud.pixel[i] as usize;
             let (u, v) = (px % w.max(1), px / w.max(1));
@@ -166,8 +169,8 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
     // extent's midpoint by millimetres; their weight is small.
     let mut weighted = vec![[0.0f64; 2]; objs.len() * YAW_SAMPLES];
     let low = (6.0 * ctx.params.sigma) as f32;
-    for i in 0..cloud.len() {
-        let Some(o) = layer_of(i) else { continue };
+    for &(i, o) in &layer_points {
+        let (i, o) = (i as usize, o as usize);
         let Some(f) = &fits[o] else { continue };
         let (dx, dy) = (
             cloud.x[i] as f64 - f.centroid[0],

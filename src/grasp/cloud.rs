@@ -132,18 +132,24 @@ pub fn back_project(
                 continue;
             }
             let tau = FLYING_REL * z;
+            // Every test below needs a jump to a direct neighbour; most pixels
+            // lie on smooth surfaces and have none.
+            let near = |a: f32| (z - a).abs() <= tau;
+            let smooth = (ui == 0 || ui + 1 >= w || (near(d[k - 1]) && near(d[k + 1])))
+                && (vi == 0 || vi + 1 >= h || (near(d[k - w]) && near(d[k + w])));
             // A jump may span two pixels (both mixed, or one lost): the pixel
             // is also flying between a neighbour and the pixel beyond the other.
-            let flying = (ui > 0
-                && ui + 1 < w
-                && (between(z, d[k - 1], d[k + 1], tau)
-                    || (ui + 2 < w && between(z, d[k - 1], d[k + 2], tau))
-                    || (ui > 1 && between(z, d[k - 2], d[k + 1], tau))))
-                || (vi > 0
-                    && vi + 1 < h
-                    && (between(z, d[k - w], d[k + w], tau)
-                        || (vi + 2 < h && between(z, d[k - w], d[k + 2 * w], tau))
-                        || (vi > 1 && between(z, d[k - 2 * w], d[k + w], tau))));
+            let flying = !smooth
+                && ((ui > 0
+                    && ui + 1 < w
+                    && (between(z, d[k - 1], d[k + 1], tau)
+                        || (ui + 2 < w && between(z, d[k - 1], d[k + 2], tau))
+                        || (ui > 1 && between(z, d[k - 2], d[k + 1], tau))))
+                    || (vi > 0
+                        && vi + 1 < h
+                        && (between(z, d[k - w], d[k + w], tau)
+                            || (vi + 2 < h && between(z, d[k - w], d[k + 2 * w], tau))
+                            || (vi > 1 && between(z, d[k - 2 * w], d[k + w], tau)))));
             if flying {
                 cloud.flying += 1;
                 continue;

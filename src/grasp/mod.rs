@@ -670,8 +670,9 @@ fn obstacle_map(
     // The plane is fitted to cell maxima, which noise lifts above the surface;
     // the fingertips meet the surface itself. Its lift is the mean excess of a
     // background cell's maximum over the cell's points.
+    // Every 4th point: a mean over thousands of floor points needs no more.
     let (mut excess, mut points) = (0.0f64, 0u32);
-    for (i, &k) in point_cell.iter().enumerate() {
+    for (i, &k) in point_cell.iter().enumerate().step_by(4) {
         if k != segment::NONE && background(k as usize) && (!fused || cloud.measured[i]) {
             excess += (hm.top[k as usize] - cloud.z[i]) as f64;
             points += 1;
