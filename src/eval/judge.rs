@@ -24,6 +24,10 @@
 //!    target), neither jaw enters a neighbour, the floor, a hold wall or the
 //!    deck and coaming (every jaw corner stays inside the hatch opening).
 //!
+//! The width, depth and collision rules allow a contact slack of
+//! [`contact_tol`]: 10 mm, or a tenth of the finger depth when that is less
+//! (2–3.5 mm for the bench grippers).
+//!
 //! A **dig** succeeds when the open grab's footprint lies inside the hatch
 //! opening (`outside_hatch`) and the material it takes, landing on the
 //! rendered heap and sinking its finger depth, is at least half the grab's
@@ -45,8 +49,18 @@ pub const AXIS_TOL_DEG: f64 = 15.0;
 pub const STABLE_SHARE: f64 = 0.2;
 /// The jaws must overlap a target shorter than the fingers by this share of its height.
 pub const MIN_GRIP_SHARE: f64 = 0.6;
-/// Penetration (m) below which a jaw touching a solid is not a collision.
+/// Penetration (m) below which a jaw touching a solid is not a collision, and
+/// the slack of the width and depth rules: at most this ...
 pub const CONTACT_TOL: f64 = 0.01;
+/// ... and at most this share of the finger depth. A crane's grab flexes by
+/// centimetres; a bench gripper's 25 mm fingers driven 10 mm into the table
+/// have crashed, and a 10 mm slack would pass any width on an 8 mm drill bit.
+pub const CONTACT_TOL_FINGER_SHARE: f64 = 0.1;
+
+/// The contact tolerance for `gripper`.
+pub fn contact_tol(gripper: &Gripper) -> f64 {
+    CONTACT_TOL.min(CONTACT_TOL_FINGER_SHARE * gripper.finger_depth)
+}
 /// Pose detection: position within this share of the target's size ...
 pub const POSE_POSITION_SHARE: f64 = 0.1;
 /// ... and yaw within this many degrees, modulo the target's symmetry.
@@ -309,6 +323,7 @@ impl Jaws {
 fn judge_pick(scene: &Scene, g: &Grasp) -> Verdict {
     let mut failed = Vec::new();
     let gripper = &scene.gripper;
+    let tol = contact_tol(gripper);
     let [x, y, z] = g.position;
     let Some((target, top_z)) = object_under(scene, x, y) else {
         return Verdict {
@@ -332,7 +347,7 @@ fn judge_pick(scene: &Scene, g: &Grasp) -> Verdict {
     }
     let extent = extent_along(target, &axis);
     let opening = g.width + 2.0 * g.features.opening_margin.max(0.0);
-    if extent > opening + CONTACT_TOL || opening > gripper.max_opening + 1e-6 {
+    if extent > opening + tol || opening > gripper.max_opening + 1e-6 {
         failed.push(Rule::Width);
     }
     let r = target.pose.rotation_matrix();
@@ -358,7 +373,7 @@ fn judge_pick(scene: &Scene, g: &Grasp) -> Verdict {
     let (bottom, _) = vertical_range(target);
     let needed = gripper.finger_depth.min(MIN_GRIP_SHARE * (top_z - bottom));
     let grip_share = (top_z - z_tip) / needed.max(1e-6);
-    if top_z - z_tip < needed - CONTACT_TOL {
+    if top_z - z_tip < needed - tol {
         failed.push(Rule::Depth);
     }
     if collides(scene, target, g, gripper, z_tip, extent, opening) {
@@ -391,13 +406,14 @@ fn collides(
     opening: f64,
 ) -> bool {
     let jaws = Jaws::of(g, gripper);
+    let tol = contact_tol(gripper);
     let floor_z = scene
         .structure
         .as_ref()
         .map(|s| s.floor_z)
         .or(scene.table_z)
         .unwrap_or(0.0);
-    if z_tip < floor_z - CONTACT_TOL {
+    if z_tip < floor_z - tol {
         return true;
     }
     let z_jaw_top = z_tip + gripper.finger_depth;
@@ -418,8 +434,7 @@ fn collides(
         + 0.1;
     let mut pts = Vec::new();
     jaws.points(opening / 2.0, z_tip, z_high, &mut pts);
-    let hit =
-        |o: &SceneObject, pts: &[Point3<f64>]| pts.iter().any(|p| object_sdf(o, p) < -CONTACT_TOL);
+    let hit = |o: &SceneObject, pts: &[Point3<f64>]| pts.iter().any(|p| object_sdf(o, p) < -tol);
     let solids: Vec<&SceneObject> = scene.objects.iter().filter(|o| o.heap.is_none()).collect();
     if solids.iter().any(|o| hit(o, &pts)) {
         return true;
@@ -428,7 +443,7 @@ fn collides(
         let field = HeapField::new(h, floor_z);
         if pts
             .iter()
-            .any(|p| p.z < field.rendered_height(p.x, p.y) - CONTACT_TOL)
+            .any(|p| p.z < field.rendered_height(p.x, p.y) - tol)
         {
             return true;
         }
@@ -682,6 +697,24 @@ mod tests {
         // Closing along x instead keeps the jaws clear of it.
         let v = judge(&crate_scene(vec![nb]), &pick(0.0, 0.0, [1.0, 0.0], 2.0));
         assert!(v.success(), "{:?}", v.failed);
+    }
+
+    /// Fingertips 6 mm into the floor: within a crane grab's contact slack
+    /// (10 mm), a crash for a gripper with bench-sized fingers (a tenth of
+    /// their 25 mm depth).
+    #[test]
+    fn fingertips_into_the_floor_fail_collision_by_the_grippers_scale() {
+        let mut g = pick(0.0, 0.0, [0.0, 1.0], 1.2);
+        g.features.grip_depth = 0.5;
+        g.position[2] = 0.25 - 0.006; // tips at z = -6 mm; the tank top is at 0
+        let scene = crate_scene(vec![]);
+        assert!(scene.gripper.finger_depth >= 0.1);
+        let v = judge(&scene, &g);
+        assert!(!v.failed.contains(&Rule::Collision), "{:?}", v.failed);
+        let mut bench_fingers = scene.clone();
+        bench_fingers.gripper.finger_depth = 0.025;
+        let v = judge(&bench_fingers, &g);
+        assert!(v.failed.contains(&Rule::Collision), "{:?}", v.failed);
     }
 
     #[test]

@@ -494,6 +494,8 @@ pub struct JudgeSettings {
     pub stable_share: f64,
     pub min_grip_share: f64,
     pub contact_tol_m: f64,
+    /// The tolerance is also at most this share of the finger depth.
+    pub contact_tol_finger_share: f64,
     pub pose_position_share: f64,
     pub pose_yaw_deg: f64,
     pub min_bite_share: f64,
@@ -598,6 +600,7 @@ pub async fn run(engine: Arc<Engine>, cfg: &EvalConfig, out: &Path) -> Result<Re
             stable_share: judge::STABLE_SHARE,
             min_grip_share: judge::MIN_GRIP_SHARE,
             contact_tol_m: judge::CONTACT_TOL,
+            contact_tol_finger_share: judge::CONTACT_TOL_FINGER_SHARE,
             pose_position_share: judge::POSE_POSITION_SHARE,
             pose_yaw_deg: judge::POSE_YAW_DEG,
             min_bite_share: judge::MIN_BITE_SHARE,
