@@ -196,17 +196,6 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
         }
     }
 
-    if std::env::var("QG_DBG").is_ok() {
-        for (oi, obj) in objs.iter().enumerate() {
-            let n = layer_points.iter().filter(|p| p.1 as usize == oi).count();
-            let nm = layer_points
-                .iter()
-                .filter(|p| p.1 as usize == oi && cloud.measured[p.0 as usize])
-                .count();
-            eprintln!("obj {oi} cells {} pts {n} measured {nm} peak {:.3} top {:.3} cut {:.3} widths {:?}", obj.cells.len(), obj.peak_h, obj.top_h, obj.cut_h,
-                (0..YAW_SAMPLES).map(|k| { let e = ext[oi * YAW_SAMPLES + k]; ((e[1] - e[0]) * 100.0).round() / 100.0 }).collect::<Vec<_>>());
-        }
-    }
     let mut out = Vec::new();
     for (oi, obj) in objs.iter().enumerate() {
         let Some(f) = &fits[oi] else {
