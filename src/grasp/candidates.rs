@@ -196,6 +196,25 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
         }
     }
 
+    // Extent of each object's flank cells along each closing axis.
+    let flank_ext: Vec<[f64; 2]> = objs
+        .iter()
+        .zip(&fits)
+        .zip(&dirs)
+        .flat_map(|((o, f), ds)| {
+            ds.map(|d| {
+                let mut r = [f64::MAX, f64::MIN];
+                if let Some(f) = f {
+                    for &c in &o.flank {
+                        let (x, y) = hm.centre(c as usize);
+                        let s = (x - f.centroid[0]) * d[0] + (y - f.centroid[1]) * d[1];
+                        r = [r[0].min(s), r[1].max(s)];
+                    }
+                }
+                r
+            })
+        })
+        .collect();
     let mut out = Vec::new();
     for (oi, obj) in objs.iter().enumerate() {
         let Some(f) = &fits[oi] else {
@@ -231,6 +250,12 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
             } else {
                 0.5 * (e[0] + e[1])
             };
+            let fe = flank_ext[oi * YAW_SAMPLES + k];
+            let full = if fe[0] <= fe[1] {
+                e[1].max(fe[1] + 0.5 * hm.cell) - e[0].min(fe[0] - 0.5 * hm.cell)
+            } else {
+                e[1] - e[0]
+            };
             if let Some(g) = evaluate(
                 ctx,
                 oi,
@@ -239,6 +264,7 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
                 f,
                 dirs[oi][k],
                 e,
+                full,
                 mid,
                 shape,
                 rejected,
@@ -272,6 +298,7 @@ fn evaluate(
     f: &ObjectFit,
     axis: [f64; 2],
     e: [f64; 4],
+    full_extent: f64,
     mid: f64,
     shape: Shape,
     rejected: &mut RejectCounts,
@@ -296,6 +323,15 @@ fn evaluate(
         rejected.too_wide += 1;
         return None;
     }
+    // A round load is widest below its top layer, on its flanks (a lying
+    // coil's chord at the finger depth is short of its diameter): the jaws
+    // open past the flanks too, by at most half the top's width again (a
+    // flank walked into a neighbour's valley must not swell the opening).
+    // The flanks are the object's own, not obstacles, in the sweeps: keeping
+    // them as obstacles lost 3 + 3 attempts on hold seed 12.
+    let width = (full_extent + f.pixel_area.sqrt())
+        .clamp(width, 1.5 * width)
+        .min(g.max_opening);
     let centre = [f.centroid[0] + axis[0] * mid, f.centroid[1] + axis[1] * mid];
     let opening = (width + 2.0 * p.clearance).min(g.max_opening);
     // The height map's top is an upper quantile of per-cell maxima, so sensor

@@ -95,6 +95,9 @@ pub struct Object {
     /// Share of the layer's rim bordering something higher: how much of the
     /// object may lie hidden under a neighbour or another load.
     pub hidden_rim: f64,
+    /// Cells of its flank: the same segment below the top layer, walked
+    /// downhill from it. A round load (a lying coil, a sack) is widest there.
+    pub flank: Vec<u32>,
 }
 
 /// The result of segmenting one height map.
@@ -359,12 +362,14 @@ fn peel(hm: &HeightMap, h: &[f32], p: &SegmentParams, seg: &mut Segmentation) {
             if let Some(obj) = touching {
                 // A flank: claim it downhill for the object it hangs from.
                 owner[seed] = obj | FLANK;
+                objects[obj as usize].flank.push(seed as u32);
                 stack.push(seed as u32);
                 while let Some(c) = stack.pop() {
                     let c = c as usize;
                     for q in neighbours(hm, c) {
                         if in_seg(q, &owner) && h[q] <= h[c] + downhill_tol && h[q] >= cut {
                             owner[q] = obj | FLANK;
+                            objects[obj as usize].flank.push(q as u32);
                             stack.push(q as u32);
                         }
                     }
@@ -397,6 +402,7 @@ fn peel(hm: &HeightMap, h: &[f32], p: &SegmentParams, seg: &mut Segmentation) {
                 cut_h: cut,
                 top_h,
                 hidden_rim: 0.0,
+                flank: Vec::new(),
             });
         }
     }
