@@ -507,6 +507,82 @@ fn a_lying_coil_gets_an_opening_past_its_diameter() {
     );
 }
 
+/// A 48 × 48 × 70 mm block on a bench, seen obliquely: the camera sees its
+/// top and the side facing it, and that side's points fall inside the top
+/// layer (the fingers reach 35 mm down). The jaws must centre on the top
+/// face, within the eval's pose-detection tolerance (a tenth of 48 mm) of the
+/// block's centre, not on the centroid of top and side together (7 mm off).
+#[test]
+fn an_oblique_view_of_a_tall_load_centres_the_jaws_on_its_top() {
+    let (c, half, height) = ([0.1, 0.08], 0.024, 0.07);
+    // Camera 0.6 m up and 0.5 m back along -x and -y, looking at the block.
+    let eye = Vector3::new(c[0] - 0.5, c[1] - 0.5, 0.6);
+    let fwd = (Vector3::new(c[0], c[1], 0.0) - eye).normalize();
+    let right = fwd.cross(&Vector3::z()).normalize();
+    let down = fwd.cross(&right);
+    let rot = [
+        [right.x, down.x, fwd.x],
+        [right.y, down.y, fwd.y],
+        [right.z, down.z, fwd.z],
+    ];
+    let cam = CameraModel {
+        width: 320,
+        height: 240,
+        fx: 300.0,
+        fy: 300.0,
+        cx: 159.5,
+        cy: 119.5,
+        camera_to_world: RigidTransform {
+            rotation: rot,
+            translation: [eye.x, eye.y, eye.z],
+        },
+    };
+    let lo = [c[0] - half, c[1] - half, 0.0];
+    let hi = [c[0] + half, c[1] + half, height];
+    let mut data = vec![0f32; 320 * 240];
+    for v in 0..240 {
+        for u in 0..320 {
+            // Ray with unit camera-z component: its parameter is the depth Z.
+            let (a, b) = ((u as f64 - cam.cx) / cam.fx, (v as f64 - cam.cy) / cam.fy);
+            let d = right * a + down * b + fwd;
+            let mut z = -eye.z / d.z; // the table, z = 0
+            let (mut t0, mut t1) = (0.0f64, f64::MAX);
+            for k in 0..3 {
+                let (ta, tb) = ((lo[k] - eye[k]) / d[k], (hi[k] - eye[k]) / d[k]);
+                t0 = t0.max(ta.min(tb));
+                t1 = t1.min(ta.max(tb));
+            }
+            if t0 <= t1 {
+                z = z.min(t0);
+            }
+            data[v * 320 + u] = z as f32;
+        }
+    }
+    let mut rng = quaygrasp::rng::Rng::new(3);
+    for z in &mut data {
+        *z += (0.0015 * rng.normal()) as f32;
+    }
+    let depth = DepthImage::new(320, 240, data);
+    let bench = GripperSpec {
+        max_opening: 0.085,
+        jaw_width: 0.022,
+        finger_depth: 0.035,
+        jaw_thickness: 0.008,
+    };
+    let out = plan_simple(&depth, &cam, &bench, None, 0.0);
+    let g = out
+        .grasps
+        .first()
+        .unwrap_or_else(|| panic!("{:?}", out.diagnostics));
+    let (dx, dy) = (g.position[0] - c[0], g.position[1] - c[1]);
+    assert!(
+        dx.abs() <= 0.1 * 2.0 * half && dy.abs() <= 0.1 * 2.0 * half,
+        "grasp centre {:.1} mm, {:.1} mm off the block's centre",
+        1e3 * dx,
+        1e3 * dy
+    );
+}
+
 /// A fused frame: the sensor lost a 0.3 m band round a load's sides (the
 /// holes a depth sensor leaves at depth edges) and the model's prediction,
 /// smooth across the edge, filled it with a ramp from the load's top down to

@@ -169,6 +169,12 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
     // extent's midpoint by millimetres; their weight is small.
     let mut weighted = vec![[0.0f64; 2]; objs.len() * YAW_SAMPLES];
     let low = (6.0 * ctx.params.sigma) as f32;
+    // Per object, the xy offset from the centroid of its top face's points
+    // (within 3σ of the top; Σdx, Σdy, n): the jaws centre on it along their
+    // own length. An oblique view sees one side of a load inside the top
+    // layer, which drags the layer's centroid towards the camera.
+    let mut top_face = vec![[0.0f64; 3]; objs.len()];
+    let face_tol = 3.0 * ctx.params.sigma;
     for &(i, o) in &layer_points {
         let (i, o) = (i as usize, o as usize);
         let Some(f) = &fits[o] else { continue };
@@ -176,9 +182,16 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
             cloud.x[i] as f64 - f.centroid[0],
             cloud.y[i] as f64 - f.centroid[1],
         );
+        let (x, y) = (cloud.x[i] as f64, cloud.y[i] as f64);
+        let hp = cloud.z[i] as f64 - floor.z_at(x, y);
+        if hp >= objs[o].top_h as f64 - face_tol {
+            let m = &mut top_face[o];
+            m[0] += dx;
+            m[1] += dy;
+            m[2] += 1.0;
+        }
         let w = if objs[o].top_h <= low {
-            let (x, y) = (cloud.x[i] as f64, cloud.y[i] as f64);
-            (cloud.z[i] as f64 - floor.z_at(x, y)).max(0.0).powi(2)
+            hp.max(0.0).powi(2)
         } else {
             0.0
         };
@@ -256,16 +269,23 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
             } else {
                 e[1] - e[0]
             };
+            let d = dirs[oi][k];
+            let tf = top_face[oi];
+            let along = if tf[2] > 0.0 {
+                (-tf[0] * d[1] + tf[1] * d[0]) / tf[2]
+            } else {
+                0.0
+            };
             if let Some(g) = evaluate(
                 ctx,
                 oi,
                 obj.top_h,
                 obj.hidden_rim,
                 f,
-                dirs[oi][k],
+                d,
                 e,
                 full,
-                mid,
+                [mid, along],
                 shape,
                 rejected,
             ) {
@@ -299,7 +319,7 @@ fn evaluate(
     axis: [f64; 2],
     e: [f64; 4],
     full_extent: f64,
-    mid: f64,
+    mid: [f64; 2],
     shape: Shape,
     rejected: &mut RejectCounts,
 ) -> Option<Grasp> {
@@ -332,7 +352,12 @@ fn evaluate(
     let width = (full_extent + f.pixel_area.sqrt())
         .clamp(width, 1.5 * width)
         .min(g.max_opening);
-    let centre = [f.centroid[0] + axis[0] * mid, f.centroid[1] + axis[1] * mid];
+    // `mid`: offsets from the centroid across the jaws (s) and along them (t).
+    let [ms, mt] = mid;
+    let centre = [
+        f.centroid[0] + axis[0] * ms - axis[1] * mt,
+        f.centroid[1] + axis[1] * ms + axis[0] * mt,
+    ];
     let opening = (width + 2.0 * p.clearance).min(g.max_opening);
     // The height map's top is an upper quantile of per-cell maxima, so sensor
     // noise lifts it; the top layer's least-squares plane is unbiased. Closing
