@@ -127,15 +127,16 @@ async fn rgb_and_sensor_fused_through_the_service() {
 }
 
 /// The issue's RGB-only bar (>= 80 %). With depth model 2.1 (hold AbsRel 0.043,
-/// model/MODEL_CARD.md) it reaches 39.6 % here (43.8 % before the planner's
-/// second pass on 13 Dec, 35.4 % with model 2.0). The misses are frames with no
+/// model/MODEL_CARD.md) it reaches 33.3 % here (39.6 % before the planner's
+/// third pass and 43.8 % before its second, both on 13 Dec; 35.4 % with model
+/// 2.0). The misses are frames with no
 /// grasp, picks on the right load in x and y but 0.2–0.5 m too high (the
 /// prediction puts the tops of bales, sacks and timber too near the camera,
 /// beyond the judge's 10 cm), picks beside or below a load, and bites off the
 /// heap. It stays a real, runnable check
 /// (`cargo test --test placement -- --ignored`) rather than a weakened assertion.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-#[ignore = "RGB-only placement is 39.6 % < 80 % (issue 4)"]
+#[ignore = "RGB-only placement is 33.3 % < 80 % (issue 4)"]
 async fn rgb_only_through_the_service() {
     let rate = placement_rate(true, false, "rgb").await;
     assert!(rate >= 0.80, "{rate:.3}");
