@@ -96,6 +96,31 @@ fn hold_gripper() -> GripperSpec {
     }
 }
 
+/// Gaussian noise of σ `sigma` on every depth, as a sensor adds it.
+fn add_noise(depth: &mut [f32], sigma: f64, seed: u64) {
+    let mut rng = quaygrasp::rng::Rng::new(seed);
+    for z in depth {
+        *z += (sigma * rng.normal()) as f32;
+    }
+}
+
+/// The bench's Franka-like gripper with fingers `finger_depth` long.
+fn bench_gripper(finger_depth: f64) -> GripperSpec {
+    GripperSpec {
+        max_opening: 0.085,
+        jaw_width: 0.022,
+        finger_depth,
+        jaw_thickness: 0.008,
+    }
+}
+
+/// The plan's best grasp; the diagnostics say why when there is none.
+fn top_grasp(out: &PlanOutput) -> &quaygrasp::grasp::Grasp {
+    out.grasps
+        .first()
+        .unwrap_or_else(|| panic!("{:?}", out.diagnostics))
+}
+
 /// The planner with per-pixel sensor validity and no workspace (floor z = 0).
 fn plan_measured(
     depth: &DepthImage,
@@ -375,21 +400,10 @@ fn small_load_on_a_noisy_table_is_gripped_down_to_the_table() {
         height: 0.012,
     };
     let mut depth = render_boxes(&cam, &[b]);
-    let mut rng = quaygrasp::rng::Rng::new(5);
-    for z in &mut depth.data {
-        *z += (sigma * rng.normal()) as f32;
-    }
-    let bench = GripperSpec {
-        max_opening: 0.085,
-        jaw_width: 0.022,
-        finger_depth: 0.03,
-        jaw_thickness: 0.008,
-    };
+    add_noise(&mut depth.data, sigma, 5);
+    let bench = bench_gripper(0.03);
     let out = plan_simple(&depth, &cam, &bench, None, 0.0);
-    let g = out
-        .grasps
-        .first()
-        .unwrap_or_else(|| panic!("{:?}", out.diagnostics));
+    let g = top_grasp(&out);
     assert!(b.contains(g.position[0], g.position[1]), "{:?}", g.position);
     // Most of the 12 mm height gripped: fingertips within noise of the table.
     let grip = g.features.grip_depth;
@@ -414,20 +428,12 @@ fn a_rod_a_few_sigma_tall_is_gripped_to_the_table_and_centred() {
         yaw: 0.4,
         height: 0.008,
     };
-    let bench = GripperSpec {
-        max_opening: 0.085,
-        jaw_width: 0.022,
-        finger_depth: 0.025,
-        jaw_thickness: 0.008,
-    };
+    let bench = bench_gripper(0.025);
     let (mut low_tips, mut centred) = (0, 0);
     let draws = 20;
     for seed in 0..draws {
         let mut depth = render_boxes(&cam, &[rod]);
-        let mut rng = quaygrasp::rng::Rng::new(100 + seed);
-        for z in &mut depth.data {
-            *z += (sigma * rng.normal()) as f32;
-        }
+        add_noise(&mut depth.data, sigma, 100 + seed);
         let out = plan_simple(&depth, &cam, &bench, None, 0.0);
         let Some(g) = out.grasps.first() else {
             continue;
@@ -478,10 +484,7 @@ fn a_lying_coil_gets_an_opening_past_its_diameter() {
         }
     }
     // A hold sensor's noise at 12 m.
-    let mut rng = quaygrasp::rng::Rng::new(5);
-    for z in &mut data {
-        *z += (0.03 * rng.normal()) as f32;
-    }
+    add_noise(&mut data, 0.03, 5);
     let depth = DepthImage::new(cam.width, cam.height, data);
     let g = GripperSpec {
         max_opening: 2.5,
@@ -490,10 +493,7 @@ fn a_lying_coil_gets_an_opening_past_its_diameter() {
         jaw_thickness: 0.15,
     };
     let out = plan_simple(&depth, &cam, &g, None, 0.0);
-    let best = out
-        .grasps
-        .first()
-        .unwrap_or_else(|| panic!("{:?}", out.diagnostics));
+    let best = top_grasp(&out);
     assert!(
         best.closing_axis[0].abs() > 0.95,
         "closes across the coil: {:?}",
@@ -558,22 +558,11 @@ fn an_oblique_view_of_a_tall_load_centres_the_jaws_on_its_top() {
             data[v * 320 + u] = z as f32;
         }
     }
-    let mut rng = quaygrasp::rng::Rng::new(3);
-    for z in &mut data {
-        *z += (0.0015 * rng.normal()) as f32;
-    }
+    add_noise(&mut data, 0.0015, 3);
     let depth = DepthImage::new(320, 240, data);
-    let bench = GripperSpec {
-        max_opening: 0.085,
-        jaw_width: 0.022,
-        finger_depth: 0.035,
-        jaw_thickness: 0.008,
-    };
+    let bench = bench_gripper(0.035);
     let out = plan_simple(&depth, &cam, &bench, None, 0.0);
-    let g = out
-        .grasps
-        .first()
-        .unwrap_or_else(|| panic!("{:?}", out.diagnostics));
+    let g = top_grasp(&out);
     let (dx, dy) = (g.position[0] - c[0], g.position[1] - c[1]);
     assert!(
         dx.abs() <= 0.1 * 2.0 * half && dy.abs() <= 0.1 * 2.0 * half,

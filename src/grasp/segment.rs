@@ -275,7 +275,7 @@ pub fn segment(hm: &HeightMap, h: &[f32], p: &SegmentParams) -> Segmentation {
         segments,
         objects: Vec::new(),
         object_of_cell: vec![NONE; n],
-        foreground_share: fg_cells as f64 / observed.max(1) as f64,
+        foreground_share: share,
         foreground_area: fg_area,
     };
     peel(hm, h, p, &mut seg);
