@@ -88,6 +88,7 @@ fn bench_plan(c: &mut Criterion) {
                     floor_z: inp.floor_z,
                     max_grasps: 5,
                     sensor_valid: None,
+                    prediction_only: false,
                 })
             })
         });

@@ -137,6 +137,7 @@ fn plan_measured(
         floor_z: 0.0,
         max_grasps,
         sensor_valid: valid,
+        prediction_only: false,
     })
 }
 
@@ -155,6 +156,7 @@ fn plan_simple(
         floor_z,
         max_grasps: 5,
         sensor_valid: None,
+        prediction_only: false,
     })
 }
 
@@ -959,6 +961,7 @@ fn all_invalid_depth_gives_an_empty_plan() {
         floor_z: 0.0,
         max_grasps: 0,
         sensor_valid: None,
+        prediction_only: false,
     });
     assert!(zero.grasps.is_empty());
 }
@@ -1087,6 +1090,7 @@ fn plan_frame(frame: &sim::Frame, sensor: bool) -> PlanOutput {
         floor_z,
         max_grasps: 5,
         sensor_valid: None,
+        prediction_only: false,
     })
 }
 
@@ -1248,4 +1252,88 @@ fn bench_acceptance() {
             assert!(g.width <= 0.085 + 1e-9);
         }
     }
+}
+
+/// The eval's `k`-th hold attempt with sensor depth (`quaygrasp eval`'s
+/// protocol cell and redraws), so a test can pin a case the harness found.
+fn eval_frame(seed: u64, k: usize) -> sim::Frame {
+    let cells = quaygrasp::eval::protocol(Scenario::Hold, true);
+    let cell = &cells[k % cells.len()];
+    let scene = (0..50u64)
+        .map(|r| {
+            sim::generate_scene(
+                Scenario::Hold,
+                seed,
+                k as u64 + r * 1_000_000,
+                320,
+                240,
+                &cell.spec,
+            )
+        })
+        .find(has_reachable_load)
+        .expect("a reachable scene");
+    let images = sim::render::render(&scene);
+    sim::Frame { scene, images }
+}
+
+/// A heap seen only in part (one flank rising out of the view, bare tank
+/// top beside it) segments like one uneven unit load, and no pick on it
+/// would hold. It is dug, and the bite takes at least half the grab's
+/// capacity by the eval's judge. Cases from the eval's bulk cell that were
+/// picked (and missed) before. On a prediction alone the same shape is not
+/// evidence enough to dig: it is never dug.
+#[test]
+fn a_heap_seen_in_part_is_dug_not_picked() {
+    for (seed, k) in [(11, 99), (12, 49), (12, 324)] {
+        let f = eval_frame(seed, k);
+        let out = plan_frame(&f, true);
+        let g = out.grasps.first().expect("a grasp");
+        assert_eq!(g.kind, GraspKind::Dig, "seed {seed} attempt {k}: {g:?}");
+        let v = quaygrasp::eval::judge::judge(&f.scene, g);
+        assert!(
+            v.success(),
+            "seed {seed} attempt {k}: {:?} bite {:?}",
+            v.failed,
+            v.bite_m3
+        );
+
+        let im = &f.images;
+        let depth = DepthImage::new(im.width, im.height, im.sensor_depth.clone().unwrap());
+        let gripper = GripperSpec::from(&f.scene.gripper);
+        let ws = f.scene.structure.as_ref().map(Workspace::from);
+        let predicted = plan(&PlanRequest {
+            depth: &depth,
+            camera: &f.scene.camera,
+            gripper: &gripper,
+            workspace: ws.as_ref(),
+            floor_z: 0.0,
+            max_grasps: 5,
+            sensor_valid: None,
+            prediction_only: true,
+        });
+        assert!(
+            predicted.grasps.iter().all(|g| g.kind == GraspKind::Pick),
+            "seed {seed} attempt {k}: {:?}",
+            predicted.grasps
+        );
+    }
+}
+
+/// A camera a few metres over a high heap sees less than one grab's
+/// footprint: no bite centre lies a whole open grab in from the view's edge.
+/// It still gets a bite, judged a success (seed 11's attempt 124 had none).
+#[test]
+fn a_view_smaller_than_the_grab_still_gets_a_bite() {
+    let f = eval_frame(11, 124);
+    let out = plan_frame(&f, true);
+    let g = out.grasps.first().expect("a grasp");
+    assert_eq!(g.kind, GraspKind::Dig, "{g:?}");
+    let v = quaygrasp::eval::judge::judge(&f.scene, g);
+    assert!(
+        v.success(),
+        "{:?} bite {:?} est {:?}",
+        v.failed,
+        v.bite_m3,
+        g.bite_volume_m3
+    );
 }

@@ -10,6 +10,12 @@
 //! - local maxima of the level are the candidates, plus centres on a grid
 //!   half a grab opening apart: a peak at the edge of the allowed region is
 //!   often a slope that rises on out of it, where a bite takes little;
+//! - centres may lie closer to the view's edge than half a grab (a camera
+//!   low over a high heap sees less than one footprint); the levels a whole
+//!   grab in from the edge set the height ranking, and a jaw out of view is
+//!   estimated from what is seen (see [`bite`]);
+//! - a large unit segment shaped like part of a heap, with no usable pick,
+//!   is bitten too (see [`digs`]);
 //! - four yaws are tried per candidate and the one with the largest bite
 //!   kept. The grab lands where a jaw first meets the material, sinks
 //!   `finger_depth` and closes; the bite is the material above the jaw tips
@@ -27,16 +33,74 @@ const DIG_YAWS: usize = 4;
 /// Smallest share of material among the seen cells of the landing window.
 const MIN_MATERIAL_SHARE: f64 = 0.7;
 
+/// A unit segment this uneven (share of its cells within a layer of its
+/// top) looks like a heap's flank seen in part. Unit loads' flat tops put
+/// 0.64 or more of a large segment in its top layer in the hold protocols
+/// (seeds 11 and 12, sensor depth); flanks of heaps 0.22–0.51.
+const FLANK_TOP_SHARE: f64 = 0.6;
+/// Least width across a heap-like segment, in grab openings: the open grab
+/// lands on it, not on the floor beside it (heap flanks seen in part:
+/// 0.76–2.0, seeds 11 and 12; rows of pipe bundles up to 0.6).
+const FLANK_MIN_WIDTH: f64 = 0.7;
+/// Least share of a heap-like segment's cells the sensor measured: a
+/// monocular prediction rounds unit loads into heap-like shapes, and
+/// digging into unit cargo is worse than a weak pick.
+const FLANK_MIN_MEASURED: f64 = 0.5;
+/// Below this, a pick is no real alternative to digging a heap-like segment.
+const WEAK_PICK: f64 = 0.2;
+/// Least material, as a share of a full bite (opening × jaw width × finger
+/// depth), for a bite into a segment not classed bulk.
+const FLANK_MIN_FILL: f64 = 0.5;
+
 /// Plans bites for every bulk segment; ids continue after the unit objects'.
-pub(crate) fn digs(ctx: &Context, first_id: u32, rejected: &mut RejectCounts) -> Vec<Grasp> {
+/// A large unit segment shaped like a heap's flank, rising above the finger
+/// depth, wide enough to land the open grab on and measured by the sensor,
+/// with no pick on it worth the name (and `flank_digs`: not on a prediction alone), is bitten too if a bite takes
+/// at least half a grab's worth: a
+/// camera seeing only part of a heap cannot tell it from one uneven load by
+/// its shape, and a pick that will not hold is the worse answer.
+pub(crate) fn digs(
+    ctx: &Context,
+    picks: &[Grasp],
+    flank_digs: bool,
+    first_id: u32,
+    rejected: &mut RejectCounts,
+) -> Vec<Grasp> {
     let mut out = Vec::new();
     let mut next_id = first_id;
+    let g = ctx.gripper;
+    let full_bite = g.max_opening * g.jaw_width * g.finger_depth;
     for (si, s) in ctx.seg.segments.iter().enumerate() {
-        if s.kind != SegmentKind::Bulk {
+        let flank_like = flank_digs
+            && s.kind == SegmentKind::Unit
+            && s.area > g.max_opening * g.jaw_width
+            && s.extent_minor > FLANK_MIN_WIDTH * g.max_opening
+            && s.top_share < FLANK_TOP_SHARE
+            && s.top > g.finger_depth
+            && s.cells
+                .iter()
+                .filter(|&&c| ctx.hm.measured[c as usize] > 0)
+                .count() as f64
+                >= FLANK_MIN_MEASURED * s.cells.len() as f64
+            && picks
+                .iter()
+                .filter(|p| {
+                    let oi = p.object_id as usize;
+                    oi >= 1 && ctx.seg.objects.get(oi - 1).is_some_and(|o| o.segment == si)
+                })
+                .all(|p| p.confidence < WEAK_PICK);
+        if s.kind != SegmentKind::Bulk && !flank_like {
             continue;
         }
         next_id += 1;
-        out.extend(segment_digs(ctx, si as u32, next_id, rejected));
+        let mut bites = segment_digs(ctx, si as u32, next_id, rejected);
+        if flank_like {
+            bites.retain(|b| {
+                b.bite_volume_m3
+                    .is_some_and(|v| v >= FLANK_MIN_FILL * full_bite)
+            });
+        }
+        out.extend(bites);
     }
     out
 }
@@ -93,13 +157,24 @@ fn segment_digs(ctx: &Context, si: u32, id: u32, rejected: &mut RejectCounts) ->
     };
     let r = ((g.jaw_width.max(g.max_opening / 4.0) / cell).round() as usize).max(1);
     let margin = g.max_opening / 2.0 + g.jaw_thickness + p.clearance;
-    let rm = (margin / cell).ceil() as usize;
+    // Centres may sit near the view's edge: a view smaller than the grab
+    // (a camera low over a high heap) has no centre a whole footprint in from
+    // it. Jaws over unseen ground are estimated in `bite`, and the unseen
+    // share lowers the confidence. One cell keeps the peak test in the grid.
+    let rm = 1;
     if nx <= 2 * rm || ny <= 2 * rm {
         return Vec::new();
     }
+    // Cells a whole open grab in from the view's edge: the levels there
+    // set the height ranking, which edge centres (seen in part) must not
+    // stretch.
+    let inner = (margin / cell).ceil() as usize;
+    let interior =
+        |i: usize, j: usize| i >= inner && j >= inner && i + inner < nx && j + inner < ny;
     // Landing level per allowed cell (NaN elsewhere).
     let mut level = vec![f32::NAN; nx * ny];
     let mut levels: Vec<f32> = Vec::new();
+    let mut edge_levels: Vec<f32> = Vec::new();
     for j in rm..ny - rm {
         for i in rm..nx - rm {
             let k = j * nx + i;
@@ -126,8 +201,15 @@ fn segment_digs(ctx: &Context, si: u32, id: u32, rejected: &mut RejectCounts) ->
             }
             let v = (s / c as f64) as f32;
             level[k] = v;
-            levels.push(v);
+            if interior(i, j) {
+                levels.push(v);
+            } else {
+                edge_levels.push(v);
+            }
         }
+    }
+    if levels.is_empty() {
+        levels = edge_levels;
     }
     if levels.is_empty() {
         rejected.outside_workspace += 1;
@@ -146,6 +228,7 @@ fn segment_digs(ctx: &Context, si: u32, id: u32, rejected: &mut RejectCounts) ->
             if v.is_nan() {
                 continue;
             }
+            let inside = interior(i, j);
             let is_max = [
                 k - nx - 1,
                 k - nx,
@@ -157,6 +240,9 @@ fn segment_digs(ctx: &Context, si: u32, id: u32, rejected: &mut RejectCounts) ->
                 k + nx + 1,
             ]
             .iter()
+            // Interior and edge centres are peaks among their own kind: a
+            // rise into the part-seen edge does not hide an interior peak.
+            .filter(|&&q| interior(q % nx, q / nx) == inside)
             .all(|&q| level[q].is_nan() || level[q] < v || (level[q] == v && q > k));
             if is_max {
                 peaks.push((v, k));
@@ -167,9 +253,13 @@ fn segment_digs(ctx: &Context, si: u32, id: u32, rejected: &mut RejectCounts) ->
     peaks.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
     // Grid centres, half an opening apart, after the peaks.
     let step = ((g.max_opening / 2.0 / cell).round() as usize).max(1);
-    let grid = (rm..ny - rm)
+    // The lattice runs through the interior's corner and on into the edge.
+    let first = (rm..=rm + step)
+        .find(|a| a % step == inner % step)
+        .unwrap_or(rm);
+    let grid = (first..ny - rm)
         .step_by(step)
-        .flat_map(|j| (rm..nx - rm).step_by(step).map(move |i| j * nx + i))
+        .flat_map(|j| (first..nx - rm).step_by(step).map(move |i| j * nx + i))
         .filter(|&k| !level[k].is_nan())
         .map(|k| (level[k], k));
     let wanted = ctx.max_grasps.clamp(1, 8);
@@ -222,6 +312,33 @@ fn jaw_ground(hm: &super::heightmap::HeightMap, r: &Rect) -> Option<JawGround> {
         mean: sum / known as f64,
         max,
     })
+}
+
+/// Highest known cell on the way to the jaw on `side` (±1 along `axis`):
+/// the outer half of the open footprint's half on that side. Where the jaw
+/// itself is out of view, the seen material rising towards it is the least
+/// it lands on (a slope climbing on out of the view).
+fn approach_max(
+    hm: &super::heightmap::HeightMap,
+    centre: [f64; 2],
+    axis: [f64; 2],
+    side: f64,
+    half_open: f64,
+    half_t: f64,
+) -> f64 {
+    let rect = Rect {
+        centre,
+        axis: [side * axis[0], side * axis[1]],
+        s_range: (half_open / 2.0, half_open),
+        t_range: (-half_t, half_t),
+    };
+    let mut max = f64::MIN;
+    hm.for_cells_in(&rect, |c| {
+        if hm.known(c) {
+            max = max.max(hm.top[c] as f64);
+        }
+    });
+    max
 }
 
 /// One yaw's bite: the open grab is lowered until a jaw rests on the
@@ -292,8 +409,15 @@ fn bite(ctx: &Context, centre: [f64; 2], level: f64, range: (f64, f64), id: u32)
             // level. On a peak that is the seen height; on a slope it is the
             // uphill side, which lands the grab early and shrinks the bite.
             // Trusting the seen jaw alone would sink a grab straddling a
-            // slope that runs out of view by the whole slope's rise.
-            (Some(a), None) | (None, Some(a)) => rest(a).max(2.0 * level - a.mean),
+            // slope that runs out of view by the whole slope's rise. Nor
+            // does it land below the highest material seen on the way to the
+            // unseen jaw: a slope still climbing where the view ends.
+            (Some(a), None) => rest(a)
+                .max(2.0 * level - a.mean)
+                .max(approach_max(hm, centre, axis, -1.0, mo / 2.0, half_t) - 2.0 * p.sigma),
+            (None, Some(b)) => rest(b)
+                .max(2.0 * level - b.mean)
+                .max(approach_max(hm, centre, axis, 1.0, mo / 2.0, half_t) - 2.0 * p.sigma),
             (None, None) => continue,
         };
         let landing = seen.max(level - mo / 2.0);

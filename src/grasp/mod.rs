@@ -220,6 +220,10 @@ pub struct PlanRequest<'a> {
     pub max_grasps: usize,
     /// Per pixel: measured by the sensor (true) or filled/predicted (false).
     pub sensor_valid: Option<&'a [bool]>,
+    /// The depth is the model's prediction alone, no sensor in it. Its
+    /// shapes are then not evidence enough to dig cargo that segments as
+    /// unit loads (a prediction rounds loads into heap-like mounds).
+    pub prediction_only: bool,
 }
 
 /// A unit-load pick or a bulk bite.
@@ -612,7 +616,15 @@ pub fn plan(req: &PlanRequest) -> PlanOutput {
     // A grab bite is only planned into a known hold: without the hatch opening
     // it cannot be checked for the coaming, and a bench or deck has no bulk.
     if ws.is_some() {
-        grasps.extend(dig::digs(&ctx, seg.objects.len() as u32, &mut rejected));
+        let flank_digs = !req.prediction_only;
+        let bites = dig::digs(
+            &ctx,
+            &grasps,
+            flank_digs,
+            seg.objects.len() as u32,
+            &mut rejected,
+        );
+        grasps.extend(bites);
     }
     out.diagnostics.rejected = rejected;
     grasps.sort_by(|a, b| {

@@ -77,6 +77,8 @@ pub struct Segment {
     pub plane_rms: f64,
     /// Share of the segment's cells within `layer_depth` of its top.
     pub top_share: f64,
+    /// Robust top (99th percentile of its cells), metres above the floor plane.
+    pub top: f64,
 }
 
 /// A graspable object: the top layer of a unit segment.
@@ -330,6 +332,7 @@ fn describe(hm: &HeightMap, h: &[f32], cells: Vec<u32>, p: &SegmentParams) -> Se
         tilt,
         plane_rms,
         top_share,
+        top: top as f64,
     }
 }
 

@@ -436,6 +436,7 @@ pub fn reconstruct_and_plan(
         floor_z: d.floor_z,
         max_grasps: d.max_grasps,
         sensor_valid: measured.as_deref(),
+        prediction_only: source == DepthSource::Predicted,
     });
     Ok(Planned {
         frame_id: d.frame_id,
