@@ -199,7 +199,7 @@ pub fn fuse(sensor: &[f32], predicted: &[f32], width: u32, height: u32) -> Fused
         vec![0.0; sensor.len()]
     };
     let mut measured = Vec::with_capacity(sensor.len());
-    let depth = sensor
+    let mut depth: Vec<f32> = sensor
         .iter()
         .zip(&aligned)
         .zip(&offsets)
@@ -215,10 +215,78 @@ pub fn fuse(sensor: &[f32], predicted: &[f32], width: u32, height: u32) -> Fused
             }
         })
         .collect();
+    if sensor.len() == w * h {
+        clamp_small_holes(&mut depth, sensor, w, h);
+    }
     Fused {
         depth,
         measured,
         alignment,
+    }
+}
+
+/// Holes of at most this many pixels are filled within the depth range of
+/// the sensor around them: fewer than a small load covers at hold range (a
+/// sack at 20 m is ~130 pixels at 320×240). The hold eval's gaps between
+/// pipes are under 30; results were the same for limits of 30 to 200.
+const SMALL_HOLE_PIXELS: usize = 64;
+
+/// A small hole (glints, dark specks, the gaps between pipes) lies on or
+/// between the surfaces measured around it: its filled depth is clamped to
+/// the border's range (the border's own noise is slack enough; a 1 % slack
+/// kept spikes 0.2 m tall at 24 m). The prediction, blurred across such edges, otherwise
+/// puts spikes in the gaps, which stand out above the loads as objects of
+/// their own. Large holes (a whole dark load) keep the prediction: nothing
+/// else says the load is there.
+fn clamp_small_holes(depth: &mut [f32], sensor: &[f32], w: usize, h: usize) {
+    let mut seen = vec![false; w * h];
+    let mut component: Vec<usize> = Vec::new();
+    let mut stack: Vec<usize> = Vec::new();
+    for start in 0..w * h {
+        if seen[start] || valid(sensor[start]) {
+            continue;
+        }
+        component.clear();
+        stack.push(start);
+        seen[start] = true;
+        let (mut lo, mut hi) = (f32::MAX, f32::MIN);
+        let mut small = true;
+        while let Some(k) = stack.pop() {
+            if small {
+                component.push(k);
+                small = component.len() <= SMALL_HOLE_PIXELS;
+            }
+            let (x, y) = (k % w, k / w);
+            let mut visit = |q: usize| {
+                if valid(sensor[q]) {
+                    lo = lo.min(sensor[q]);
+                    hi = hi.max(sensor[q]);
+                } else if !seen[q] {
+                    seen[q] = true;
+                    stack.push(q);
+                }
+            };
+            if x > 0 {
+                visit(k - 1);
+            }
+            if x + 1 < w {
+                visit(k + 1);
+            }
+            if y > 0 {
+                visit(k - w);
+            }
+            if y + 1 < h {
+                visit(k + w);
+            }
+        }
+        if !small || lo > hi {
+            continue;
+        }
+        for &k in &component {
+            if depth[k] > 0.0 {
+                depth[k] = depth[k].clamp(lo, hi);
+            }
+        }
     }
 }
 
@@ -256,7 +324,30 @@ mod tests {
                 assert!(f.measured[i] && f.depth[i] == sensor[i]);
             } else {
                 assert!(!f.measured[i]);
-                assert!((f.depth[i] as f64 - (1.08 * predicted[i] as f64 - 0.4)).abs() < 0.06);
+                // The aligned prediction, or, in a small hole, within the
+                // sensor's depths around it (this noise image's prediction
+                // jumps between every pair of pixels; its holes join into
+                // specks a few pixels across).
+                let aligned = (f.depth[i] as f64 - (1.08 * predicted[i] as f64 - 0.4)).abs() < 0.06;
+                let (x, y) = ((i % 200) as i64, (i / 200) as i64);
+                let (mut lo, mut hi) = (f32::MAX, f32::MIN);
+                for dy in -4..=4i64 {
+                    for dx in -4..=4i64 {
+                        let (u, v) = (x + dx, y + dy);
+                        if (0..200).contains(&u) && (0..100).contains(&v) {
+                            let z = sensor[(v * 200 + u) as usize];
+                            if z > 0.0 {
+                                lo = lo.min(z);
+                                hi = hi.max(z);
+                            }
+                        }
+                    }
+                }
+                assert!(
+                    aligned || (lo..=hi).contains(&f.depth[i]),
+                    "{} at {i}",
+                    f.depth[i]
+                );
             }
         }
     }
@@ -296,5 +387,40 @@ mod tests {
         assert_eq!(f.alignment.scale, 1.0);
         assert!(f.depth.iter().all(|&z| z == 3.0));
         assert!(f.measured.iter().all(|&m| !m));
+    }
+
+    /// A small hole between two measured surfaces (a gap between pipes) is
+    /// filled within their depths, whatever the prediction says; a large
+    /// hole (a whole dark load) keeps the prediction.
+    #[test]
+    fn small_holes_stay_within_their_border_and_large_ones_keep_the_prediction() {
+        let (w, h) = (64usize, 48usize);
+        // Floor at 20 m, a load's top at 19 m on the right half.
+        let truth = |x: usize| if x >= 32 { 19.0f32 } else { 20.0 };
+        let mut sensor: Vec<f32> = (0..w * h).map(|k| truth(k % w)).collect();
+        // The prediction agrees except in a spike 1.5 m proud at the edge.
+        let mut predicted = sensor.clone();
+        let small: Vec<usize> = (20..24)
+            .flat_map(|y| (30..34).map(move |x| y * w + x))
+            .collect();
+        for &k in &small {
+            sensor[k] = 0.0;
+            predicted[k] = 17.5;
+        }
+        // A 12 × 12 hole over the floor, where the prediction sees a load 1 m up.
+        let large: Vec<usize> = (30..42)
+            .flat_map(|y| (4..16).map(move |x| y * w + x))
+            .collect();
+        for &k in &large {
+            sensor[k] = 0.0;
+            predicted[k] = 19.0;
+        }
+        let f = fuse(&sensor, &predicted, w as u32, h as u32);
+        for &k in &small {
+            assert!((19.0..=20.0).contains(&f.depth[k]), "{} at {k}", f.depth[k]);
+        }
+        for &k in &large {
+            assert!((f.depth[k] - 19.0).abs() < 0.05, "{} at {k}", f.depth[k]);
+        }
     }
 }
