@@ -52,13 +52,9 @@ const WEAK_PICK: f64 = 0.2;
 /// depth), for a bite into a segment not classed bulk.
 const FLANK_MIN_FILL: f64 = 0.5;
 
-/// Plans bites for every bulk segment; ids continue after the unit objects'.
-/// A large unit segment shaped like a heap's flank, rising above the finger
-/// depth, wide enough to land the open grab on and measured by the sensor,
-/// with no pick on it worth the name (and `flank_digs`: not on a prediction alone), is bitten too if a bite takes
-/// at least half a grab's worth: a
-/// camera seeing only part of a heap cannot tell it from one uneven load by
-/// its shape, and a pick that will not hold is the worse answer.
+/// Plans bites for every bulk segment, and for unit segments that look like
+/// part of a heap ([`heap_flank`]) when `flank_digs`; ids continue after the
+/// unit objects'.
 pub(crate) fn digs(
     ctx: &Context,
     picks: &[Grasp],
@@ -71,30 +67,13 @@ pub(crate) fn digs(
     let g = ctx.gripper;
     let full_bite = g.max_opening * g.jaw_width * g.finger_depth;
     for (si, s) in ctx.seg.segments.iter().enumerate() {
-        let flank_like = flank_digs
-            && s.kind == SegmentKind::Unit
-            && s.area > g.max_opening * g.jaw_width
-            && s.extent_minor > FLANK_MIN_WIDTH * g.max_opening
-            && s.top_share < FLANK_TOP_SHARE
-            && s.top > g.finger_depth
-            && s.cells
-                .iter()
-                .filter(|&&c| ctx.hm.measured[c as usize] > 0)
-                .count() as f64
-                >= FLANK_MIN_MEASURED * s.cells.len() as f64
-            && picks
-                .iter()
-                .filter(|p| {
-                    let oi = p.object_id as usize;
-                    oi >= 1 && ctx.seg.objects.get(oi - 1).is_some_and(|o| o.segment == si)
-                })
-                .all(|p| p.confidence < WEAK_PICK);
-        if s.kind != SegmentKind::Bulk && !flank_like {
+        let flank = flank_digs && heap_flank(ctx, si, s, picks);
+        if s.kind != SegmentKind::Bulk && !flank {
             continue;
         }
         next_id += 1;
         let mut bites = segment_digs(ctx, si as u32, next_id, rejected);
-        if flank_like {
+        if flank {
             bites.retain(|b| {
                 b.bite_volume_m3
                     .is_some_and(|v| v >= FLANK_MIN_FILL * full_bite)
@@ -103,6 +82,39 @@ pub(crate) fn digs(
         out.extend(bites);
     }
     out
+}
+
+/// Whether unit segment `si` is better bitten than picked: shaped like a
+/// heap's flank (uneven, rising above the finger depth), wide enough to land
+/// the open grab on, mostly measured by the sensor, and with no pick on it
+/// worth the name. A camera seeing only part of a heap cannot tell it from
+/// one uneven load by its shape, and a pick that will not hold is the worse
+/// answer. Not used on a prediction alone (the caller's `flank_digs`).
+fn heap_flank(ctx: &Context, si: usize, s: &super::segment::Segment, picks: &[Grasp]) -> bool {
+    let g = ctx.gripper;
+    let measured = || {
+        s.cells
+            .iter()
+            .filter(|&&c| ctx.hm.measured[c as usize] > 0)
+            .count() as f64
+            >= FLANK_MIN_MEASURED * s.cells.len() as f64
+    };
+    let no_real_pick = || {
+        picks
+            .iter()
+            .filter(|p| {
+                let oi = p.object_id as usize;
+                oi >= 1 && ctx.seg.objects.get(oi - 1).is_some_and(|o| o.segment == si)
+            })
+            .all(|p| p.confidence < WEAK_PICK)
+    };
+    s.kind == SegmentKind::Unit
+        && s.area > g.max_opening * g.jaw_width
+        && s.extent_minor > FLANK_MIN_WIDTH * g.max_opening
+        && s.top_share < FLANK_TOP_SHARE
+        && s.top > g.finger_depth
+        && measured()
+        && no_real_pick()
 }
 
 fn segment_digs(ctx: &Context, si: u32, id: u32, rejected: &mut RejectCounts) -> Vec<Grasp> {
