@@ -1066,6 +1066,11 @@ impl Tally {
 }
 
 fn plan_frame(frame: &sim::Frame, sensor: bool) -> PlanOutput {
+    plan_frame_as(frame, sensor, false)
+}
+
+/// [`plan_frame`], saying whether the depth is to be taken as a prediction alone.
+fn plan_frame_as(frame: &sim::Frame, sensor: bool, prediction_only: bool) -> PlanOutput {
     let scene = &frame.scene;
     let im = &frame.images;
     let data = if sensor {
@@ -1090,7 +1095,7 @@ fn plan_frame(frame: &sim::Frame, sensor: bool) -> PlanOutput {
         floor_z,
         max_grasps: 5,
         sensor_valid: None,
-        prediction_only: false,
+        prediction_only,
     })
 }
 
@@ -1286,31 +1291,8 @@ fn eval_frame(seed: u64, k: usize) -> sim::Frame {
 fn a_heap_seen_in_part_is_dug_not_picked() {
     for (seed, k) in [(11, 99), (12, 49), (12, 324)] {
         let f = eval_frame(seed, k);
-        let out = plan_frame(&f, true);
-        let g = out.grasps.first().expect("a grasp");
-        assert_eq!(g.kind, GraspKind::Dig, "seed {seed} attempt {k}: {g:?}");
-        let v = quaygrasp::eval::judge::judge(&f.scene, g);
-        assert!(
-            v.success(),
-            "seed {seed} attempt {k}: {:?} bite {:?}",
-            v.failed,
-            v.bite_m3
-        );
-
-        let im = &f.images;
-        let depth = DepthImage::new(im.width, im.height, im.sensor_depth.clone().unwrap());
-        let gripper = GripperSpec::from(&f.scene.gripper);
-        let ws = f.scene.structure.as_ref().map(Workspace::from);
-        let predicted = plan(&PlanRequest {
-            depth: &depth,
-            camera: &f.scene.camera,
-            gripper: &gripper,
-            workspace: ws.as_ref(),
-            floor_z: 0.0,
-            max_grasps: 5,
-            sensor_valid: None,
-            prediction_only: true,
-        });
+        assert_top_dig_succeeds(&f, &format!("seed {seed} attempt {k}"));
+        let predicted = plan_frame_as(&f, true, true);
         assert!(
             predicted.grasps.iter().all(|g| g.kind == GraspKind::Pick),
             "seed {seed} attempt {k}: {:?}",
@@ -1319,21 +1301,25 @@ fn a_heap_seen_in_part_is_dug_not_picked() {
     }
 }
 
+/// The top grasp planned on `f`'s sensor depth is a dig the eval's judge passes.
+fn assert_top_dig_succeeds(f: &sim::Frame, label: &str) {
+    let out = plan_frame(f, true);
+    let g = out.grasps.first().expect("a grasp");
+    assert_eq!(g.kind, GraspKind::Dig, "{label}: {g:?}");
+    let v = quaygrasp::eval::judge::judge(&f.scene, g);
+    assert!(
+        v.success(),
+        "{label}: {:?} bite {:?} est {:?}",
+        v.failed,
+        v.bite_m3,
+        g.bite_volume_m3
+    );
+}
+
 /// A camera a few metres over a high heap sees less than one grab's
 /// footprint: no bite centre lies a whole open grab in from the view's edge.
 /// It still gets a bite, judged a success (seed 11's attempt 124 had none).
 #[test]
 fn a_view_smaller_than_the_grab_still_gets_a_bite() {
-    let f = eval_frame(11, 124);
-    let out = plan_frame(&f, true);
-    let g = out.grasps.first().expect("a grasp");
-    assert_eq!(g.kind, GraspKind::Dig, "{g:?}");
-    let v = quaygrasp::eval::judge::judge(&f.scene, g);
-    assert!(
-        v.success(),
-        "{:?} bite {:?} est {:?}",
-        v.failed,
-        v.bite_m3,
-        g.bite_volume_m3
-    );
+    assert_top_dig_succeeds(&eval_frame(11, 124), "seed 11 attempt 124");
 }

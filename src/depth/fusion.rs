@@ -400,17 +400,17 @@ mod tests {
         let mut sensor: Vec<f32> = (0..w * h).map(|k| truth(k % w)).collect();
         // The prediction agrees except in a spike 1.5 m proud at the edge.
         let mut predicted = sensor.clone();
-        let small: Vec<usize> = (20..24)
-            .flat_map(|y| (30..34).map(move |x| y * w + x))
-            .collect();
+        let block = |xs: std::ops::Range<usize>, ys: std::ops::Range<usize>| -> Vec<usize> {
+            ys.flat_map(|y| xs.clone().map(move |x| y * w + x))
+                .collect()
+        };
+        let small = block(30..34, 20..24);
         for &k in &small {
             sensor[k] = 0.0;
             predicted[k] = 17.5;
         }
         // A 12 × 12 hole over the floor, where the prediction sees a load 1 m up.
-        let large: Vec<usize> = (30..42)
-            .flat_map(|y| (4..16).map(move |x| y * w + x))
-            .collect();
+        let large = block(4..16, 30..42);
         for &k in &large {
             sensor[k] = 0.0;
             predicted[k] = 19.0;
