@@ -6,7 +6,8 @@
 //! - [`sim`]: the scene simulator (ship holds and the reference bench), an analytic
 //!   ray caster that writes RGB, depth, sensor depth, masks and scene.json.
 //! - [`depth`]: monocular metric depth: preprocessing, the prior (plane, or the empty
-//!   hold), the ONNX Runtime backend, sensor/prediction fusion, png16_mm.
+//!   hold), the ONNX Runtime backend, sensor/prediction fusion, the image-guided
+//!   refinement of predictions without a sensor, png16_mm.
 //! - [`grasp`]: the grasp planner: depth frame → height map → segments → ranked,
 //!   collision-checked picks (unit loads) and digs (bulk).
 //! - [`frame`]: request images (JPEG, PNG, raw RGB8; depth png16_mm, f32_m) with limits.

@@ -239,50 +239,22 @@ const SMALL_HOLE_PIXELS: usize = 64;
 /// their own. Large holes (a whole dark load) keep the prediction: nothing
 /// else says the load is there.
 fn clamp_small_holes(depth: &mut [f32], sensor: &[f32], w: usize, h: usize) {
-    let mut seen = vec![false; w * h];
-    let mut component: Vec<usize> = Vec::new();
-    let mut stack: Vec<usize> = Vec::new();
-    for start in 0..w * h {
-        if seen[start] || valid(sensor[start]) {
+    let holes: Vec<bool> = sensor.iter().map(|&s| !valid(s)).collect();
+    for hole in super::components4(&holes, w, h) {
+        if hole.len() > SMALL_HOLE_PIXELS {
             continue;
         }
-        component.clear();
-        stack.push(start);
-        seen[start] = true;
         let (mut lo, mut hi) = (f32::MAX, f32::MIN);
-        let mut small = true;
-        while let Some(k) = stack.pop() {
-            if small {
-                component.push(k);
-                small = component.len() <= SMALL_HOLE_PIXELS;
-            }
-            let (x, y) = (k % w, k / w);
-            let mut visit = |q: usize| {
-                if valid(sensor[q]) {
-                    lo = lo.min(sensor[q]);
-                    hi = hi.max(sensor[q]);
-                } else if !seen[q] {
-                    seen[q] = true;
-                    stack.push(q);
-                }
-            };
-            if x > 0 {
-                visit(k - 1);
-            }
-            if x + 1 < w {
-                visit(k + 1);
-            }
-            if y > 0 {
-                visit(k - w);
-            }
-            if y + 1 < h {
-                visit(k + w);
+        for &k in &hole {
+            for q in super::neighbours4(k, w, h).filter(|&q| valid(sensor[q])) {
+                lo = lo.min(sensor[q]);
+                hi = hi.max(sensor[q]);
             }
         }
-        if !small || lo > hi {
+        if lo > hi {
             continue;
         }
-        for &k in &component {
+        for &k in &hole {
             if depth[k] > 0.0 {
                 depth[k] = depth[k].clamp(lo, hi);
             }

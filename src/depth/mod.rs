@@ -20,6 +20,7 @@ pub mod fusion;
 pub mod ort_backend;
 pub mod preprocess;
 pub mod prior;
+pub mod refine;
 pub mod runtime;
 
 use std::path::{Path, PathBuf};
@@ -41,6 +42,45 @@ pub const DEPTH_OUTPUT: &str = "depth_norm";
 pub const DEFAULT_INPUT_SIZE: (u32, u32) = (320, 240);
 /// Where the CLI and the service look for the model by default.
 pub const DEFAULT_MODEL_PATH: &str = "model/quaydepth.onnx";
+
+/// The 4-neighbours of pixel `k` in a `w`-wide, `h`-tall image.
+pub(crate) fn neighbours4(k: usize, w: usize, h: usize) -> impl Iterator<Item = usize> {
+    let (x, y) = (k % w, k / w);
+    [
+        (x > 0).then(|| k - 1),
+        (x + 1 < w).then(|| k + 1),
+        (y > 0).then(|| k - w),
+        (y + 1 < h).then(|| k + w),
+    ]
+    .into_iter()
+    .flatten()
+}
+
+/// 4-connected components of `mask` (row-major, `w` × `h`), as pixel index lists.
+pub(crate) fn components4(mask: &[bool], w: usize, h: usize) -> Vec<Vec<usize>> {
+    let mut seen = vec![false; w * h];
+    let mut out = Vec::new();
+    let mut stack = Vec::new();
+    for start in 0..w * h {
+        if seen[start] || !mask[start] {
+            continue;
+        }
+        let mut component = Vec::new();
+        seen[start] = true;
+        stack.push(start);
+        while let Some(k) = stack.pop() {
+            component.push(k);
+            for q in neighbours4(k, w, h) {
+                if mask[q] && !seen[q] {
+                    seen[q] = true;
+                    stack.push(q);
+                }
+            }
+        }
+        out.push(component);
+    }
+    out
+}
 
 /// Everything that can go wrong between a frame and its depth map.
 ///

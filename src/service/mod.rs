@@ -413,7 +413,15 @@ pub fn reconstruct_and_plan(
             let measured = s.data.iter().map(|&z| z > 0.0).collect();
             (s.data, Some(measured), DepthSource::Sensor, None)
         }
-        (None, Some(p)) => (p.data, None, DepthSource::Predicted, None),
+        (None, Some(mut p)) => {
+            // Without a sensor the image sharpens the prediction on a plane-dominated view.
+            if let Some(rgb) = &d.rgb {
+                let refined =
+                    depth::refine::refine_on_plane(rgb, &mut p.data, &d.camera, d.floor_z);
+                tracing::debug!(?refined, "prediction refined on the reference plane");
+            }
+            (p.data, None, DepthSource::Predicted, None)
+        }
         (None, None) => {
             return Err(ServiceError::invalid(
                 "rgb",

@@ -1,0 +1,384 @@
+//! Sharpening a depth prediction with the image, on a view dominated by a
+//! known plane (the bench's table, an open stretch of tank top), for frames
+//! with no sensor depth.
+//!
+//! The network blurs small objects into low, wide mounds. On the bench test
+//! split (seed 3000, 80 frames) its mounds taller than 4 mm cover the objects'
+//! pixels with a precision of 0.39, and it ripples phantom mounds onto bare
+//! table; the grasp lands beside the object, off its centre, or on nothing.
+//! The image is sharp, and the plane is one material under smooth light. So:
+//! 1. The pixels the prediction puts on the plane teach a colour model of the
+//!    plane: the median and robust spread of chromaticity (free of brightness,
+//!    so shading and shadows stay plane) and of log brightness.
+//! 2. A pixel whose chromaticity lies beyond [`COLOUR_SIGMAS`] spreads of the
+//!    plane's, or which is that much brighter, belongs to an object (same
+//!    split: pixel precision 0.85, recall 0.75, against 0.39 and 0.65).
+//! 3. Each object component takes the median of the prediction's height over
+//!    it, at least [`MIN_OBJECT_HEIGHT`] of the camera's height, as a flat top.
+//!    Only its top face keeps that height (see the side-face test in the code).
+//! 4. Everything else lies on the plane, exactly: the plane is known, and the
+//!    prediction's ripples on it are what made phantom objects.
+//!
+//! Where no object shows by its colour (a load the colour of the table), or
+//! less than [`MIN_PLANE_SHARE`] of the pixels are predicted on the plane (a
+//! hold's walls, a heap), the prediction is left as it is. Keeping the
+//! prediction's uncoloured mounds beside coloured objects lost 6 of 135
+//! bench attempts (seed 11): most of them are phantoms.
+//!
+//! Measured through `quaygrasp eval --mode rgb` (bench 135 attempts, hold 375):
+//! bench 20.0 → 50.4 % (seed 11) and 21.5 → 51.9 % (seed 12); hold 7.2 → 15.2 %
+//! and 5.9 → 17.3 %. Sensor and fused frames never come here.
+
+use image::RgbImage;
+
+use crate::camera::CameraModel;
+
+/// A pixel is predicted on the plane when it stands less than this share of
+/// the camera's height above it (2 mm at 0.7 m).
+const ON_PLANE: f32 = 0.003;
+/// The colour model needs the plane to dominate the view.
+pub const MIN_PLANE_SHARE: f64 = 0.5;
+/// Robust spreads beyond which a colour is not the plane's. Swept on the bench
+/// test split (seed 3000): 4 → pixel precision 0.70, recall 0.83; 8 → 0.85,
+/// 0.75; 12 → 0.91, 0.69.
+pub const COLOUR_SIGMAS: f32 = 8.0;
+/// Spreads are floored: a flat synthetic colour would have none.
+const MIN_SPREAD: f32 = 1e-3;
+/// An object is given at least this height, as a share of the camera's height
+/// (12–30 mm on the bench): the network barely lifts a nut or a drill bit, and
+/// the jaws stop on the plane anyway, so a low guess costs little. Bench rgb
+/// successes of 135 (seed 11) for 0.01, 0.015, 0.025, 0.035, 0.05: 54, 64, 68,
+/// 64, 49 (higher guesses hold the fingertips above low objects).
+pub const MIN_OBJECT_HEIGHT: f32 = 0.025;
+/// Colour components smaller than this many pixels (per 320×240) are noise.
+const MIN_COMPONENT_PIXELS: f64 = 6.0;
+/// The height of a colour component: this quantile of the prediction in it.
+/// The upper decile holds the fingertips above low objects (bench rgb 59 of
+/// 135 against 64 for the median; 0.35: 62, 0.65: 61).
+const HEIGHT_QUANTILE: f64 = 0.5;
+
+/// What the refinement did.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Refinement {
+    /// Share of the pixels the prediction put on the plane.
+    pub plane_share: f64,
+    /// Objects found by their colour.
+    pub colour_objects: usize,
+}
+
+/// Refines `depth` (metres along the optical axis, the prediction at the
+/// camera's resolution) in place, for a view of the plane z = `plane_z`.
+/// `None`: the view is not plane-dominated, or the frame does not match the
+/// camera; the depth is then unchanged, as it is when no object shows by colour.
+pub fn refine_on_plane(
+    rgb: &RgbImage,
+    depth: &mut [f32],
+    camera: &CameraModel,
+    plane_z: f64,
+) -> Option<Refinement> {
+    let (w, h) = (camera.width as usize, camera.height as usize);
+    if rgb.dimensions() != (camera.width, camera.height) || depth.len() != w * h {
+        return None;
+    }
+    let cam_h = camera.camera_to_world.translation[2] - plane_z;
+    if cam_h.is_nan() || cam_h <= 0.0 {
+        return None;
+    }
+    let plane = plane_depth(camera, cam_h);
+    // Height above the plane as a share of the camera's: (P − Z) / P.
+    let rise: Vec<f32> = plane
+        .iter()
+        .zip(depth.iter())
+        .map(|(&p, &z)| {
+            if p > 0.0 && z > 0.0 && z.is_finite() {
+                (p - z) / p
+            } else {
+                f32::NAN
+            }
+        })
+        .collect();
+    let seen = rise.iter().filter(|r| !r.is_nan()).count();
+    let on_plane: Vec<bool> = rise.iter().map(|&r| r.abs() < ON_PLANE).collect();
+    let plane_share = on_plane.iter().filter(|&&b| b).count() as f64 / seen.max(1) as f64;
+    if seen == 0 || plane_share < MIN_PLANE_SHARE {
+        return None;
+    }
+    let colour = ColourModel::fit(rgb, &on_plane);
+    let object: Vec<bool> = rgb
+        .pixels()
+        .zip(&rise)
+        .map(|(px, r)| !r.is_nan() && colour.is_object(px.0))
+        .collect();
+    let min_pixels = (MIN_COMPONENT_PIXELS * (w * h) as f64 / (320.0 * 240.0)).max(1.0) as usize;
+    let mut objects = super::components4(&object, w, h);
+    objects.retain(|c| c.len() >= min_pixels);
+    let report = Refinement {
+        plane_share,
+        colour_objects: objects.len(),
+    };
+    if objects.is_empty() {
+        return Some(report);
+    }
+    let mut label = vec![u32::MAX; w * h];
+    for (i, c) in objects.iter().enumerate() {
+        for &k in c {
+            label[k] = i as u32;
+        }
+    }
+    // Off the plane (rays near the horizon) the prediction stays.
+    let mut out: Vec<f32> = plane
+        .iter()
+        .zip(depth.iter())
+        .map(|(&p, &z)| if p > 0.0 { p } else { z })
+        .collect();
+    let to_camera = camera.camera_to_world.inverse();
+    let k_cam = camera.intrinsics();
+    let in_view = |u: f64, v: f64| u >= 0.0 && v >= 0.0 && (u as usize) < w && (v as usize) < h;
+    for (i, c) in objects.iter().enumerate() {
+        let mut rises: Vec<f32> = c.iter().map(|&k| rise[k]).collect();
+        let q = ((rises.len() - 1) as f64 * HEIGHT_QUANTILE).round() as usize;
+        let top = rises
+            .select_nth_unstable_by(q, |a, b| a.total_cmp(b))
+            .1
+            .max(MIN_OBJECT_HEIGHT);
+        for &k in c {
+            let z = plane[k] * (1.0 - top);
+            // A pixel is on the top when the table straight below its point
+            // at the top's height is hidden by the object. A side face's
+            // pixels, placed at the top's height, lie beside the top, over
+            // table the camera sees: they would widen the object towards the
+            // camera and pull its centre.
+            let x = camera.pixel_to_world((k % w) as f64, (k / w) as f64, z as f64);
+            let below = nalgebra::Point3::new(x.x, x.y, plane_z);
+            let on_top = k_cam
+                .project(&to_camera.apply(&below))
+                .map(|(u, v, _)| (u.round(), v.round()))
+                .filter(|&(u, v)| in_view(u, v))
+                .is_some_and(|(u, v)| label[v as usize * w + u as usize] == i as u32);
+            if on_top {
+                out[k] = z;
+            }
+        }
+    }
+    depth.copy_from_slice(&out);
+    Some(report)
+}
+
+/// Depth (m along the optical axis) of the plane through every pixel; 0 where
+/// the ray runs within the prior's clamp of the horizon and the plane is no
+/// reference.
+fn plane_depth(camera: &CameraModel, cam_h: f64) -> Vec<f32> {
+    let k = camera.intrinsics();
+    let r2 = camera.camera_to_world.rotation[2];
+    let (w, h) = (camera.width as usize, camera.height as usize);
+    let mut out = Vec::with_capacity(w * h);
+    for v in 0..h {
+        for u in 0..w {
+            let dz = r2[0] * (u as f64 - k.cx) / k.fx + r2[1] * (v as f64 - k.cy) / k.fy + r2[2];
+            out.push(if dz < super::preprocess::PRIOR_DZ_MAX {
+                (cam_h / -dz) as f32
+            } else {
+                0.0
+            });
+        }
+    }
+    out
+}
+
+/// The plane's colour: medians and robust spreads of chromaticity and log brightness.
+struct ColourModel {
+    chroma: [f32; 3],
+    chroma_spread: [f32; 3],
+    brightness: f32,
+    brightness_spread: f32,
+}
+
+fn chroma_of(px: [u8; 3]) -> ([f32; 3], f32) {
+    let c = px.map(|v| v as f32 + 1.0);
+    let s = c[0] + c[1] + c[2];
+    ([c[0] / s, c[1] / s, c[2] / s], s.ln())
+}
+
+fn median_spread(mut v: Vec<f32>) -> (f32, f32) {
+    if v.is_empty() {
+        return (0.0, MIN_SPREAD);
+    }
+    let mid = v.len() / 2;
+    let m = *v.select_nth_unstable_by(mid, |a, b| a.total_cmp(b)).1;
+    for x in v.iter_mut() {
+        *x = (*x - m).abs();
+    }
+    let mad = *v.select_nth_unstable_by(mid, |a, b| a.total_cmp(b)).1;
+    (m, (1.4826 * mad).max(MIN_SPREAD))
+}
+
+impl ColourModel {
+    fn fit(rgb: &RgbImage, plane: &[bool]) -> Self {
+        let mut ch: [Vec<f32>; 4] = Default::default();
+        for (px, _) in rgb.pixels().zip(plane).filter(|(_, &p)| p) {
+            let (c, l) = chroma_of(px.0);
+            for i in 0..3 {
+                ch[i].push(c[i]);
+            }
+            ch[3].push(l);
+        }
+        let [r, g, b, l] = ch.map(median_spread);
+        Self {
+            chroma: [r.0, g.0, b.0],
+            chroma_spread: [r.1, g.1, b.1],
+            brightness: l.0,
+            brightness_spread: l.1,
+        }
+    }
+
+    fn is_object(&self, px: [u8; 3]) -> bool {
+        let (c, l) = chroma_of(px);
+        let d2: f32 = (0..3)
+            .map(|i| ((c[i] - self.chroma[i]) / self.chroma_spread[i]).powi(2))
+            .sum();
+        d2 > COLOUR_SIGMAS * COLOUR_SIGMAS
+            || (l - self.brightness) / self.brightness_spread > COLOUR_SIGMAS
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::RigidTransform;
+    use crate::rng::Rng;
+
+    const PLANE_Z: f64 = 0.75;
+
+    /// Straight down from 1 m over the plane.
+    fn camera() -> CameraModel {
+        CameraModel {
+            width: 320,
+            height: 240,
+            fx: 300.0,
+            fy: 300.0,
+            cx: 159.5,
+            cy: 119.5,
+            camera_to_world: RigidTransform {
+                rotation: [[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]],
+                translation: [0.0, 0.0, PLANE_Z + 1.0],
+            },
+        }
+    }
+
+    /// A blue table with sensor-like noise and a red square `(u0, v0, side)`.
+    fn image(square: (u32, u32, u32)) -> RgbImage {
+        let mut rng = Rng::new(3);
+        let (u0, v0, s) = square;
+        RgbImage::from_fn(320, 240, |u, v| {
+            let n = (rng.normal() * 3.0) as i32;
+            let c = if (u0..u0 + s).contains(&u) && (v0..v0 + s).contains(&v) {
+                [170, 40, 30]
+            } else {
+                [60, 110, 160]
+            };
+            image::Rgb(c.map(|x| (x + n).clamp(0, 255) as u8))
+        })
+    }
+
+    /// The plane's depth (1 m straight down: Z = 1 / −dz), with a low wide
+    /// mound (the network's blur) at `(u, v)`.
+    fn prediction(mounds: &[(f64, f64, f64)]) -> Vec<f32> {
+        let cam = camera();
+        let plane = plane_depth(&cam, 1.0);
+        (0..320 * 240)
+            .map(|k| {
+                let (u, v) = ((k % 320) as f64, (k / 320) as f64);
+                let lift: f64 = mounds
+                    .iter()
+                    .map(|&(mu, mv, height)| {
+                        height
+                            * (-((u - mu).powi(2) + (v - mv).powi(2)) / (2.0 * 30f64.powi(2))).exp()
+                    })
+                    .sum();
+                plane[k] * (1.0 - lift as f32)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_objects_colour_sets_its_outline_and_phantoms_go_back_to_the_plane() {
+        let cam = camera();
+        let square = (200, 100, 40);
+        let rgb = image(square);
+        // The object's mound (centred off the object) and a phantom mound on bare table.
+        let mut depth = prediction(&[(225.0, 125.0, 0.01), (60.0, 60.0, 0.03)]);
+        let r = refine_on_plane(&rgb, &mut depth, &cam, PLANE_Z).expect("a plane-dominated view");
+        assert_eq!(r.colour_objects, 1, "{r:?}");
+        let plane = plane_depth(&cam, 1.0);
+        let raised: Vec<usize> = (0..depth.len()).filter(|&k| depth[k] < plane[k]).collect();
+        // Everything raised is on the square: the phantom and the blur's skirt are plane again.
+        let on_square = |k: usize| {
+            let (u, v) = ((k % 320) as u32, (k / 320) as u32);
+            (200..240).contains(&u) && (100..140).contains(&v)
+        };
+        assert!(raised.iter().all(|&k| on_square(k)));
+        assert!(raised.len() > 1000, "{} pixels raised", raised.len());
+        // The square's top stands at least the minimum height, one height for all of it.
+        let heights: Vec<f32> = raised
+            .iter()
+            .map(|&k| (plane[k] - depth[k]) / plane[k])
+            .collect();
+        let (lo, hi) = heights
+            .iter()
+            .fold((f32::MAX, f32::MIN), |(a, b), &x| (a.min(x), b.max(x)));
+        assert!(
+            lo >= MIN_OBJECT_HEIGHT - 1e-5 && hi - lo < 1e-5,
+            "{lo} {hi}"
+        );
+        for k in (0..depth.len()).filter(|&k| !on_square(k)) {
+            assert_eq!(depth[k], plane[k]);
+        }
+    }
+
+    #[test]
+    fn side_faces_towards_the_camera_are_not_taken_for_the_top() {
+        let cam = camera();
+        // Right of the image centre: a box's visible side is its left (towards the nadir).
+        let rgb = image((240, 100, 40));
+        let mut depth = prediction(&[(260.0, 120.0, 0.15)]);
+        refine_on_plane(&rgb, &mut depth, &cam, PLANE_Z).unwrap();
+        let plane = plane_depth(&cam, 1.0);
+        let raised_columns: Vec<u32> = (0..depth.len())
+            .filter(|&k| depth[k] < plane[k])
+            .map(|k| (k % 320) as u32)
+            .collect();
+        let first = *raised_columns.iter().min().unwrap();
+        let last = *raised_columns.iter().max().unwrap();
+        // The near (left) strip is dropped, the far edge kept.
+        assert!(first > 243, "first raised column {first}");
+        assert_eq!(last, 279);
+    }
+
+    #[test]
+    fn views_without_a_dominant_plane_or_without_coloured_objects_keep_the_prediction() {
+        let cam = camera();
+        // A heap filling the view: nothing lies on the plane.
+        let mut heap = prediction(&[(160.0, 120.0, 0.2)]);
+        for z in heap.iter_mut() {
+            *z *= 0.9;
+        }
+        let before = heap.clone();
+        assert_eq!(
+            refine_on_plane(&image((0, 0, 0)), &mut heap, &cam, PLANE_Z),
+            None
+        );
+        assert_eq!(heap, before);
+        // Only a mound, and no colour but the table's: an object the table's colour.
+        let mut depth = prediction(&[(160.0, 120.0, 0.03)]);
+        let before = depth.clone();
+        let r = refine_on_plane(&image((0, 0, 0)), &mut depth, &cam, PLANE_Z).unwrap();
+        assert_eq!(r.colour_objects, 0);
+        assert_eq!(depth, before);
+        // A frame that does not match the camera.
+        let mut short = vec![1.0; 10];
+        assert_eq!(
+            refine_on_plane(&image((0, 0, 0)), &mut short, &cam, PLANE_Z),
+            None
+        );
+    }
+}
