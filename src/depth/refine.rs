@@ -16,32 +16,43 @@
 //! 3. Each object component takes the median of the prediction's height over
 //!    it, at least [`MIN_OBJECT_HEIGHT`] of the camera's height, as a flat top.
 //!    Only its top face keeps that height (see the side-face test in the code).
-//! 4. Everything else lies on the plane, exactly: the plane is known, and the
-//!    prediction's ripples on it are what made phantom objects.
+//! 4. Everything else near the plane lies on it, exactly: the plane is known,
+//!    and the prediction's ripples on it are what made phantom objects.
 //!
 //! Where no object shows by its colour (a load the colour of the table), or
 //! less than [`MIN_PLANE_SHARE`] of the pixels are predicted on the plane (a
-//! hold's walls, a heap), the prediction is left as it is. Keeping the
+//! heap filling the view), the prediction is left as it is. Keeping the
 //! prediction's uncoloured mounds beside coloured objects lost 6 of 135
 //! bench attempts (seed 11): most of them are phantoms.
 //!
-//! Measured through `quaygrasp eval --mode rgb` (bench 135 attempts, hold 375):
-//! bench 20.0 → 50.4 % (seed 11) and 21.5 → 51.9 % (seed 12); hold 7.2 → 15.2 %
-//! and 5.9 → 17.3 %. Sensor and fused frames never come here.
+//! Measured through `quaygrasp eval --mode rgb` (bench 135 attempts, hold 375,
+//! 10 calibration scenes): bench 27 → 69 (seed 11) and 29 → 69 (seed 12); hold
+//! 27 → 81 and 22 → 76. Sensor and fused frames never come here.
 
 use image::RgbImage;
 
 use crate::camera::CameraModel;
 
 /// A pixel is predicted on the plane when it stands less than this share of
-/// the camera's height above it (2 mm at 0.7 m).
-const ON_PLANE: f32 = 0.003;
-/// The colour model needs the plane to dominate the view.
-pub const MIN_PLANE_SHARE: f64 = 0.5;
+/// the camera's height above it (7 mm at 0.7 m, 0.2 m at 20 m). Hold rgb
+/// successes of 375 (seed 11), with a share of 0.3: 91 for 1 %, against 74
+/// for 0.3 % (the prediction's tank top is rarely that close).
+const ON_PLANE: f32 = 0.01;
+/// The colour model needs the plane to cover this share of the view. Hold rgb
+/// (seed 11): 0.5 → 74, 0.3 → 91 (seed 12: 65 → 75); the bench, mostly table,
+/// is unchanged (69 and 69 of 135; seed 12: 70 and 69).
+pub const MIN_PLANE_SHARE: f64 = 0.3;
 /// Robust spreads beyond which a colour is not the plane's. Swept on the bench
 /// test split (seed 3000): 4 → pixel precision 0.70, recall 0.83; 8 → 0.85,
 /// 0.75; 12 → 0.91, 0.69.
 pub const COLOUR_SIGMAS: f32 = 8.0;
+/// Pixels the prediction puts within this share of the camera's height of the
+/// plane are put on it; higher ones (a hold's walls and coaming, a load the
+/// colour did not see) keep the prediction. Hold rgb successes of 375, seeds
+/// 11 + 12, for 0.1, 0.2, 0.3 and no limit: 167, 154, 157, 166 (noise); bench
+/// seed 11 66, 69, 69, 69 (seed 12 at 0.1: 63 against 69). Without a limit the
+/// walls lay on the tank top: depth AbsRel 0.129 against 0.046 at 0.3.
+const MAX_SNAP: f32 = 0.3;
 /// Spreads are floored: a flat synthetic colour would have none.
 const MIN_SPREAD: f32 = 1e-3;
 /// An object is given at least this height, as a share of the camera's height
@@ -125,11 +136,13 @@ pub fn refine_on_plane(
             label[k] = i as u32;
         }
     }
-    // Off the plane (rays near the horizon) the prediction stays.
+    // Off the plane (rays near the horizon) and far above it (a hold's walls,
+    // deck and coaming) the prediction stays.
     let mut out: Vec<f32> = plane
         .iter()
         .zip(depth.iter())
-        .map(|(&p, &z)| if p > 0.0 { p } else { z })
+        .zip(&rise)
+        .map(|((&p, &z), &r)| if p > 0.0 && r.abs() < MAX_SNAP { p } else { z })
         .collect();
     let to_camera = camera.camera_to_world.inverse();
     let k_cam = camera.intrinsics();
