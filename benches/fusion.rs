@@ -2,9 +2,13 @@
 //! per-tile local correction and the fill of sensor holes, at 320×240 and 640×480.
 //! The "prediction" is the true depth with a 7% scale error, a 0.3 m shift and a
 //! deterministic ripple, so the fit has real work to do.
+//!
+//! The refinement of RGB-only predictions (`depth::refine::refine_on_plane`) on
+//! a bench frame: the colour model, the object components and the side-face
+//! test. Its "prediction" is the true depth with the same ripple.
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
-use quaygrasp::depth::fusion;
+use quaygrasp::depth::{fusion, refine};
 use quaygrasp::sim::{self, Scenario, SceneSpec};
 
 fn bench_fusion(c: &mut Criterion) {
@@ -31,5 +35,32 @@ fn bench_fusion(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench_fusion);
+fn bench_refine(c: &mut Criterion) {
+    let mut g = c.benchmark_group("refine");
+    g.sample_size(40);
+    for (w, h) in [(320u32, 240u32), (640, 480)] {
+        let f = sim::simulate(Scenario::Bench, 2024, 3, w, h, &SceneSpec::default());
+        let rgb = image::RgbImage::from_raw(w, h, f.images.rgb.clone()).expect("rgb");
+        let predicted: Vec<f32> = f
+            .images
+            .depth
+            .iter()
+            .enumerate()
+            .map(|(i, &z)| z * (1.0 + 0.002 * ((i % 97) as f32 / 97.0 - 0.5)))
+            .collect();
+        let table_z = f.scene.table_z.expect("a bench scene");
+        // The frame takes the whole path: plane-dominated, with objects by colour.
+        let r = refine::refine_on_plane(&rgb, &mut predicted.clone(), &f.scene.camera, table_z);
+        assert!(r.is_some_and(|r| r.colour_objects > 0), "{r:?}");
+        g.bench_function(format!("refine_on_plane_{w}x{h}"), |b| {
+            b.iter(|| {
+                let mut depth = predicted.clone();
+                refine::refine_on_plane(black_box(&rgb), &mut depth, &f.scene.camera, table_z)
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench_fusion, bench_refine);
 criterion_main!(benches);

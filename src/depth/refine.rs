@@ -26,8 +26,9 @@
 //! bench attempts (seed 11): most of them are phantoms.
 //!
 //! Measured through `quaygrasp eval --mode rgb` (bench 135 attempts, hold 375,
-//! 10 calibration scenes): bench 27 → 69 (seed 11) and 29 → 69 (seed 12); hold
-//! 27 → 81 and 22 → 76. Sensor and fused frames never come here.
+//! 10 calibration scenes): bench 27 → 70 (seed 11) and 29 → 68 (seed 12); hold
+//! 27 → 83 and 22 → 78 (with the planner's bulk rule for predictions). Sensor
+//! and fused frames never come here.
 
 use image::RgbImage;
 
@@ -53,6 +54,8 @@ pub const COLOUR_SIGMAS: f32 = 8.0;
 /// seed 11 66, 69, 69, 69 (seed 12 at 0.1: 63 against 69). Without a limit the
 /// walls lay on the tank top: depth AbsRel 0.129 against 0.046 at 0.3.
 const MAX_SNAP: f32 = 0.3;
+/// The colour model is fitted to at most about this many of the plane's pixels.
+const MODEL_SAMPLES: usize = 8000;
 /// Spreads are floored: a flat synthetic colour would have none.
 const MIN_SPREAD: f32 = 1e-3;
 /// An object is given at least this height, as a share of the camera's height
@@ -228,7 +231,10 @@ fn median_spread(mut v: Vec<f32>) -> (f32, f32) {
 impl ColourModel {
     fn fit(rgb: &RgbImage, plane: &[bool]) -> Self {
         let mut ch: [Vec<f32>; 4] = Default::default();
-        for (px, _) in rgb.pixels().zip(plane).filter(|(_, &p)| p) {
+        // A sample of the plane's pixels is as good as all of them, and cheaper.
+        let n = plane.iter().filter(|&&p| p).count();
+        let step = n.div_ceil(MODEL_SAMPLES).max(1);
+        for (px, _) in rgb.pixels().zip(plane).filter(|(_, &p)| p).step_by(step) {
             let (c, l) = chroma_of(px.0);
             for i in 0..3 {
                 ch[i].push(c[i]);

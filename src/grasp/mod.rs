@@ -568,6 +568,7 @@ pub fn plan(req: &PlanRequest) -> PlanOutput {
         layer_depth: fd.max(4.0 * sigma) as f32,
         sigma: sigma as f32,
         max_opening: g.max_opening,
+        prediction_only: req.prediction_only,
     };
     let seg = segment::segment(&hm, &h, &seg_params);
     let obstacles = obstacle_map(&hm, &h, seg_params.min_height, &cloud, &point_cell);

@@ -45,6 +45,9 @@ pub struct SegmentParams {
     pub sigma: f32,
     /// The gripper's widest opening: the scale separating loads from bulk.
     pub max_opening: f64,
+    /// The depth is a prediction alone: bulk only where material fills the
+    /// view (see [`PREDICTED_BULK_SHARE`]).
+    pub prediction_only: bool,
 }
 
 /// What a segment is.
@@ -189,6 +192,14 @@ fn foreground(hm: &HeightMap, h: &[f32], min_height: f32, min_block_height: f32)
 /// stays below 0.8 (seeds 11 and 12); heaps seen close fill 0.89–1.0.
 const CLOSE_BULK_SHARE: f64 = 0.85;
 
+/// On a prediction alone, bulk needs material over this share of the view,
+/// and no single segment is bulk by its shape. The prediction rounds unit
+/// loads into mounds and misplaces the floor under them: on hold rgb (seed
+/// 11) 48 of 360 unit-cargo attempts were dug, 35 of them at foreground shares
+/// of 0.2–0.86 (or as one wide, flat segment), while every heap's view but one
+/// (a view the prediction left empty) had a share of at least 0.93.
+const PREDICTED_BULK_SHARE: f64 = 0.9;
+
 /// Segments the map; `h` holds each cell's height above the floor plane.
 pub fn segment(hm: &HeightMap, h: &[f32], p: &SegmentParams) -> Segmentation {
     let n = hm.len();
@@ -253,8 +264,12 @@ pub fn segment(hm: &HeightMap, h: &[f32], p: &SegmentParams) -> Segmentation {
     // Half material over a wide view, or nearly all material over a close one
     // (unit cargo always leaves floor in view between and around its loads).
     let share = fg_cells as f64 / observed.max(1) as f64;
-    let whole_view_bulk = (share > 0.5 && fg_area > 10.0 * mo * mo)
-        || (share > CLOSE_BULK_SHARE && fg_area > 0.5 * mo * mo);
+    let whole_view_bulk = if p.prediction_only {
+        share > PREDICTED_BULK_SHARE && fg_area > 0.5 * mo * mo
+    } else {
+        (share > 0.5 && fg_area > 10.0 * mo * mo)
+            || (share > CLOSE_BULK_SHARE && fg_area > 0.5 * mo * mo)
+    };
     if observed > 0 && whole_view_bulk {
         let (structure, material): (Vec<Segment>, Vec<Segment>) = segments
             .into_iter()
@@ -316,8 +331,9 @@ fn describe(hm: &HeightMap, h: &[f32], cells: Vec<u32>, p: &SegmentParams) -> Se
         && plane_rms < 3.0 * sigma + 0.02 * extent_minor
     {
         SegmentKind::Structure
-    } else if (extent_minor > 2.0 * mo && area > 6.0 * mo * mo)
-        || (area > 2.0 * mo * mo && extent_minor > mo && top_share < 0.25)
+    } else if !p.prediction_only
+        && ((extent_minor > 2.0 * mo && area > 6.0 * mo * mo)
+            || (area > 2.0 * mo * mo && extent_minor > mo && top_share < 0.25))
     {
         SegmentKind::Bulk
     } else {
@@ -480,6 +496,7 @@ mod tests {
             layer_depth: 0.1,
             sigma,
             max_opening: 0.5,
+            prediction_only: false,
         };
         let lumpy = |bare_share: f64| {
             let (mut hm, _) = noisy_floor(sigma, 3);
@@ -509,6 +526,39 @@ mod tests {
         );
     }
 
+    /// A wide flat plateau over 60 % of the view is bulk on measured depth (half
+    /// the view is material, and it is wider than two openings), but on a
+    /// prediction alone it stays a unit load; material filling the view is bulk
+    /// either way.
+    #[test]
+    fn on_a_prediction_alone_only_material_filling_the_view_is_bulk() {
+        let sigma = 0.002;
+        let kinds = |prediction_only: bool, covered: f64| {
+            let params = SegmentParams {
+                min_height: 3.0 * sigma,
+                min_block_height: 1.5 * sigma,
+                max_step: 0.01,
+                min_cells: 4,
+                layer_depth: 0.02,
+                sigma,
+                max_opening: 0.05,
+                prediction_only,
+            };
+            let (mut hm, _) = noisy_floor(sigma, 5);
+            for k in 0..hm.len() {
+                if ((k % 40) as f64) < 40.0 * covered {
+                    hm.top[k] += 0.1;
+                }
+            }
+            let h = hm.top.clone();
+            let seg = segment(&hm, &h, &params);
+            seg.segments.iter().map(|s| s.kind).collect::<Vec<_>>()
+        };
+        assert_eq!(kinds(false, 0.6), vec![SegmentKind::Bulk]);
+        assert_eq!(kinds(true, 0.6), vec![SegmentKind::Unit]);
+        assert_eq!(kinds(true, 1.0), vec![SegmentKind::Bulk]);
+    }
+
     #[test]
     fn a_small_load_a_few_sigma_tall_is_foreground_and_bare_floor_is_not() {
         let sigma = 0.002;
@@ -521,6 +571,7 @@ mod tests {
             layer_depth: 0.03,
             sigma,
             max_opening: 0.085,
+            prediction_only: false,
         };
         let (mut detected, mut speckle) = (0, 0);
         for seed in 0..20 {
