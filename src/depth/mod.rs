@@ -2,7 +2,7 @@
 //!
 //! The layers follow text-embeddings-inference's split, so the service can batch
 //! frames and swap runtimes without touching the geometry:
-//! - [`preprocess`]: frames → one [`ModelInput`] batch at the model's resolution
+//! - [`preprocess`](mod@preprocess): frames → one [`ModelInput`] batch at the model's resolution
 //!   (RGB in NCHW and the plane prior), and the model's `depth_norm` back to metric
 //!   [`DepthMap`]s at each frame's own resolution.
 //! - [`DepthBackend`]: runs a batch. [`OrtBackend`] runs the ONNX model through ONNX

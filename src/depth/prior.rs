@@ -6,7 +6,7 @@
 //!   coaming. Cargo can only stand in front of it, so the network predicts a fraction
 //!   of the prior and never has to guess the hold's depth or the deck's height.
 //! - Without one (or for a model trained before the structure prior), it is the
-//!   reference plane alone ([`fill_plane_prior`]).
+//!   reference plane alone ([`fill_plane_prior`](super::preprocess::fill_plane_prior)).
 //!
 //! Training computes the same prior with `quaygrasp prior`, so the two cannot drift.
 

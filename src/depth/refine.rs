@@ -35,13 +35,14 @@ use image::RgbImage;
 use crate::camera::CameraModel;
 
 /// A pixel is predicted on the plane when it stands less than this share of
-/// the camera's height above it (7 mm at 0.7 m, 0.2 m at 20 m). Hold rgb
-/// successes of 375 (seed 11), with a share of 0.3: 91 for 1 %, against 74
-/// for 0.3 % (the prediction's tank top is rarely that close).
+/// the camera's height above it (7 mm at 0.7 m, 0.2 m at 20 m): the
+/// prediction's tank top is rarely within 0.3 %.
 const ON_PLANE: f32 = 0.01;
-/// The colour model needs the plane to cover this share of the view. Hold rgb
-/// (seed 11): 0.5 → 74, 0.3 → 91 (seed 12: 65 → 75); the bench, mostly table,
-/// is unchanged (69 and 69 of 135; seed 12: 70 and 69).
+/// The colour model needs the plane to cover this share of the view. With the
+/// on-plane tolerance, hold rgb successes of 375 (seed 11, before the snap limit):
+/// 0.3 % and 0.5 → 66, 1 % and 0.5 → 74, 0.3 % and 0.3 → 83, 1 % and 0.3 → 91
+/// (seed 12: 65 → 75); the bench, mostly table, is unchanged (69 and 69 of
+/// 135; seed 12: 70 and 69).
 pub const MIN_PLANE_SHARE: f64 = 0.3;
 /// Robust spreads beyond which a colour is not the plane's. Swept on the bench
 /// test split (seed 3000): 4 → pixel precision 0.70, recall 0.83; 8 → 0.85,
@@ -68,7 +69,8 @@ pub const MIN_OBJECT_HEIGHT: f32 = 0.025;
 const MIN_COMPONENT_PIXELS: f64 = 6.0;
 /// The height of a colour component: this quantile of the prediction in it.
 /// The upper decile holds the fingertips above low objects (bench rgb 59 of
-/// 135 against 64 for the median; 0.35: 62, 0.65: 61).
+/// 135 against 64 for the median, 0.35: 62, 0.65: 61, all with a minimum
+/// height of 1.5 %; hold rgb 91 of 375 for the median, 0.3: 88, 0.75: 69).
 const HEIGHT_QUANTILE: f64 = 0.5;
 
 /// What the refinement did.

@@ -13,13 +13,13 @@
 //! - centres may lie closer to the view's edge than half a grab (a camera
 //!   low over a high heap sees less than one footprint); the levels a whole
 //!   grab in from the edge set the height ranking, and a jaw out of view is
-//!   estimated from what is seen (see [`bite`]);
+//!   estimated from what is seen (see `bite`);
 //! - a large unit segment shaped like part of a heap, with no usable pick,
-//!   is bitten too (see [`digs`]);
+//!   is bitten too (see `digs`);
 //! - four yaws are tried per candidate and the one with the largest bite
 //!   kept. The grab lands where a jaw first meets the material, sinks
 //!   `finger_depth` and closes; the bite is the material above the jaw tips
-//!   inside the open footprint (opening × jaw width), see [`Bite`];
+//!   inside the open footprint (opening × jaw width), see `Bite`;
 //! - the best-scoring bites at least one grab opening apart are returned.
 
 use super::collision::JawBox;

@@ -198,7 +198,7 @@ const CLOSE_BULK_SHARE: f64 = 0.85;
 /// 11) 48 of 360 unit-cargo attempts were dug, 35 of them at foreground shares
 /// of 0.2–0.86 (or as one wide, flat segment), while every heap's view but one
 /// (a view the prediction left empty) had a share of at least 0.93.
-const PREDICTED_BULK_SHARE: f64 = 0.9;
+pub const PREDICTED_BULK_SHARE: f64 = 0.9;
 
 /// Segments the map; `h` holds each cell's height above the floor plane.
 pub fn segment(hm: &HeightMap, h: &[f32], p: &SegmentParams) -> Segmentation {
