@@ -402,10 +402,15 @@ pub fn fill_plane_prior(
 
 /// −1 / min(dz, −0.25) for pixel (u, v); `r2` is the third row of camera_to_world's R.
 pub fn plane_prior_at(k: &Intrinsics, r2: [f64; 3], u: f64, v: f64) -> f64 {
+    -1.0 / ray_dz(k, r2, u, v).min(PRIOR_DZ_MAX)
+}
+
+/// World z of the ray through pixel (u, v) per metre of depth Z: a plane
+/// `h` below the camera is met at Z = h / −dz.
+pub fn ray_dz(k: &Intrinsics, r2: [f64; 3], u: f64, v: f64) -> f64 {
     let dx = (u - k.cx) / k.fx;
     let dy = (v - k.cy) / k.fy;
-    let dz = r2[0] * dx + r2[1] * dy + r2[2];
-    -1.0 / dz.min(PRIOR_DZ_MAX)
+    r2[0] * dx + r2[1] * dy + r2[2]
 }
 
 /// Metric depth maps at each frame's own resolution from the model's `depth_norm`.

@@ -116,7 +116,7 @@ pub fn refine_on_plane(
     let seen = rise.iter().filter(|r| !r.is_nan()).count();
     let on_plane: Vec<bool> = rise.iter().map(|&r| r.abs() < ON_PLANE).collect();
     let plane_share = on_plane.iter().filter(|&&b| b).count() as f64 / seen.max(1) as f64;
-    if seen == 0 || plane_share < MIN_PLANE_SHARE {
+    if plane_share < MIN_PLANE_SHARE {
         return None;
     }
     let colour = ColourModel::fit(rgb, &on_plane);
@@ -192,7 +192,7 @@ fn plane_depth(camera: &CameraModel, cam_h: f64) -> Vec<f32> {
     let mut out = Vec::with_capacity(w * h);
     for v in 0..h {
         for u in 0..w {
-            let dz = r2[0] * (u as f64 - k.cx) / k.fx + r2[1] * (v as f64 - k.cy) / k.fy + r2[2];
+            let dz = super::preprocess::ray_dz(&k, r2, u as f64, v as f64);
             out.push(if dz < super::preprocess::PRIOR_DZ_MAX {
                 (cam_h / -dz) as f32
             } else {
