@@ -25,7 +25,7 @@ use quaygrasp::grasp::collision::{sweep, JawBox};
 use quaygrasp::grasp::fit::{fit_plane, pca_xy, rotate, tool_quaternion, Moments};
 use quaygrasp::grasp::heightmap::{HeightMap, Rect};
 use quaygrasp::grasp::{
-    plan, DepthImage, GraspKind, GripperSpec, PlanOutput, PlanRequest, Workspace,
+    plan, DepthImage, GraspKind, GripperKind, GripperSpec, PlanOutput, PlanRequest, Workspace,
 };
 
 use quaygrasp::sim::{self, Scenario, SceneSpec};
@@ -93,6 +93,7 @@ fn hold_gripper() -> GripperSpec {
         jaw_width: 0.3,
         finger_depth: 0.5,
         jaw_thickness: 0.15,
+        kind: GripperKind::Unspecified,
     }
 }
 
@@ -111,6 +112,7 @@ fn bench_gripper(finger_depth: f64) -> GripperSpec {
         jaw_width: 0.022,
         finger_depth,
         jaw_thickness: 0.008,
+        kind: GripperKind::Unspecified,
     }
 }
 
@@ -493,6 +495,7 @@ fn a_lying_coil_gets_an_opening_past_its_diameter() {
         jaw_width: 0.3,
         finger_depth: 0.3,
         jaw_thickness: 0.15,
+        kind: GripperKind::Unspecified,
     };
     let out = plan_simple(&depth, &cam, &g, None, 0.0);
     let best = top_grasp(&out);
@@ -695,21 +698,13 @@ fn flying_pixels_across_a_two_pixel_edge_are_dropped() {
     assert!(cloud.z.iter().filter(|&&z| z < 0.05).count() > 200 * 240);
 }
 
-/// A cone of bulk at its 30° angle of repose whose apex lies beyond the
-/// camera's view (+x): the slope rises on out of the picture. A bite whose
-/// uphill jaw lies outside the view must not be sunk from the downhill jaw's
-/// height (that claims the slope's whole rise as material): its estimate has
-/// to match the bite the grab really lands and takes, landing where a jaw first
-/// meets the material.
-#[test]
-fn bite_on_a_slope_running_out_of_view_is_not_overestimated() {
-    let (height, f, slope) = (20.0, 200.0, 30f64.to_radians().tan());
-    let cam = nadir_camera(0.0, 0.0, height, f);
-    let surface = |x: f64, y: f64| (slope * (13.0 - (x - 17.0).hypot(y))).max(0.0);
+/// Depth seen by the nadir camera `cam` (`height` above z = 0, 320 × 240)
+/// of the surface z = `surface(x, y)`.
+fn render_surface(cam: &CameraModel, height: f64, surface: impl Fn(f64, f64) -> f64) -> DepthImage {
     let mut data = vec![0f32; 320 * 240];
     for v in 0..240 {
         for u in 0..320 {
-            let (a, b) = ((u as f64 - cam.cx) / f, (v as f64 - cam.cy) / f);
+            let (a, b) = ((u as f64 - cam.cx) / cam.fx, (v as f64 - cam.cy) / cam.fy);
             // Depth Z along the (downward) optical axis where the ray meets the
             // surface: height − Z = surface(Z·a, −Z·b), by bisection.
             let (mut lo, mut hi) = (0.0, height);
@@ -724,21 +719,94 @@ fn bite_on_a_slope_running_out_of_view_is_not_overestimated() {
             data[v * 320 + u] = hi as f32;
         }
     }
-    let depth = DepthImage::new(320, 240, data);
-    let ws = Workspace {
+    DepthImage::new(320, 240, data)
+}
+
+/// A hold wider than any view in these tests, its hatch as wide.
+fn wide_hold() -> Workspace {
+    Workspace {
         hold_min: [-18.0, -14.0, 0.0],
         hold_max: [18.0, 14.0, 14.0],
         hatch_min: [-16.0, -12.0],
         hatch_max: [16.0, 12.0],
         hatch_z: 15.0,
-    };
-    let grab = GripperSpec {
+    }
+}
+
+/// A 5 m clamshell grab, or a tool of its size said to be `kind`.
+fn clamshell_grab(kind: GripperKind) -> GripperSpec {
+    GripperSpec {
         max_opening: 5.0,
         jaw_width: 2.5,
         finger_depth: 1.0,
         jaw_thickness: 0.3,
+        kind,
+    }
+}
+
+/// The tool named in the request decides what is planned: a clamshell grab
+/// only digs, tongs only pick, even on material filling the view (unsaid,
+/// the scene decides, and that view is bulk).
+#[test]
+fn the_tool_named_in_the_request_decides_between_digging_and_picking() {
+    let (height, f) = (20.0, 200.0);
+    let cam = nadir_camera(0.0, 0.0, height, f);
+    let mound = |x: f64, y: f64| (2.0 - 0.35 * x.hypot(y)).max(0.0);
+    let depth = render_surface(&cam, height, mound);
+    let kinds = |kind: GripperKind| -> Vec<GraspKind> {
+        let out = plan_simple(&depth, &cam, &clamshell_grab(kind), Some(&wide_hold()), 0.0);
+        out.grasps.iter().map(|g| g.kind).collect()
     };
-    let out = plan_simple(&depth, &cam, &grab, Some(&ws), 0.0);
+    let grab = kinds(GripperKind::ClamshellGrab);
+    assert!(
+        !grab.is_empty() && grab.iter().all(|&k| k == GraspKind::Dig),
+        "{grab:?}"
+    );
+    let tongs = kinds(GripperKind::Tongs);
+    assert!(tongs.iter().all(|&k| k == GraspKind::Pick), "{tongs:?}");
+    // Material over the whole view, with tongs of the grab's size.
+    let level = |x: f64, y: f64| 3.0 + 0.2 * (x * 0.7).sin() * (y * 0.5).cos();
+    let depth = render_surface(&cam, height, level);
+    let out = plan_simple(
+        &depth,
+        &cam,
+        &clamshell_grab(GripperKind::Tongs),
+        Some(&wide_hold()),
+        0.0,
+    );
+    assert!(
+        out.grasps.iter().all(|g| g.kind == GraspKind::Pick),
+        "{:?}",
+        out.grasps
+    );
+    let out = plan_simple(
+        &depth,
+        &cam,
+        &clamshell_grab(GripperKind::Unspecified),
+        Some(&wide_hold()),
+        0.0,
+    );
+    assert!(
+        out.grasps.iter().any(|g| g.kind == GraspKind::Dig),
+        "{:?}",
+        out.diagnostics
+    );
+}
+
+/// A cone of bulk at its 30° angle of repose whose apex lies beyond the
+/// camera's view (+x): the slope rises on out of the picture. A bite whose
+/// uphill jaw lies outside the view must not be sunk from the downhill jaw's
+/// height (that claims the slope's whole rise as material): its estimate has
+/// to match the bite the grab really lands and takes, landing where a jaw first
+/// meets the material.
+#[test]
+fn bite_on_a_slope_running_out_of_view_is_not_overestimated() {
+    let (height, f, slope) = (20.0, 200.0, 30f64.to_radians().tan());
+    let cam = nadir_camera(0.0, 0.0, height, f);
+    let surface = |x: f64, y: f64| (slope * (13.0 - (x - 17.0).hypot(y))).max(0.0);
+    let depth = render_surface(&cam, height, surface);
+    let grab = clamshell_grab(GripperKind::Unspecified);
+    let out = plan_simple(&depth, &cam, &grab, Some(&wide_hold()), 0.0);
     let digs: Vec<_> = out
         .grasps
         .iter()
@@ -1020,16 +1088,23 @@ fn sensor_valid_share_lowers_confidence() {
 }
 
 #[test]
-fn gripper_json_defaults_jaw_thickness() {
+fn gripper_json_defaults_jaw_thickness_and_kind() {
     let g: GripperSpec =
         serde_json::from_str(r#"{"max_opening": 2.5, "jaw_width": 0.3, "finger_depth": 0.5}"#)
             .unwrap();
     assert_eq!(g.jaw_thickness, 0.3 * GripperSpec::DEFAULT_THICKNESS_RATIO);
+    assert_eq!(g.kind, GripperKind::Unspecified);
     let g: GripperSpec = serde_json::from_str(
         r#"{"max_opening": 2.5, "jaw_width": 0.3, "finger_depth": 0.5, "jaw_thickness": 0.1, "kind": "tongs"}"#,
     )
     .unwrap();
     assert_eq!(g.jaw_thickness, 0.1);
+    assert_eq!(g.kind, GripperKind::Tongs);
+    // Every wire name parses, to the kind it names.
+    for name in GripperKind::NAMES {
+        let k = GripperKind::parse(name).unwrap();
+        assert_eq!(serde_json::to_value(k).unwrap(), name);
+    }
     let w: Workspace =
         serde_json::from_value(serde_json::to_value(test_workspace()).unwrap()).unwrap();
     assert_eq!(w, test_workspace());
@@ -1290,11 +1365,22 @@ fn eval_frame(seed: u64, k: usize) -> sim::Frame {
 #[test]
 fn a_heap_seen_in_part_is_dug_not_picked() {
     for (seed, k) in [(11, 99), (12, 49), (12, 324)] {
-        let f = eval_frame(seed, k);
+        let mut f = eval_frame(seed, k);
+        // The request does not name the tool: the scene must decide.
+        let named = std::mem::replace(&mut f.scene.gripper.kind, "unspecified".into());
         assert_top_dig_succeeds(&f, &format!("seed {seed} attempt {k}"));
         let predicted = plan_frame_as(&f, true, true);
         assert!(
             predicted.grasps.iter().all(|g| g.kind == GraspKind::Pick),
+            "seed {seed} attempt {k}: {:?}",
+            predicted.grasps
+        );
+        // Named, the clamshell grab digs on the prediction too.
+        f.scene.gripper.kind = named;
+        let predicted = plan_frame_as(&f, true, true);
+        assert!(
+            !predicted.grasps.is_empty()
+                && predicted.grasps.iter().all(|g| g.kind == GraspKind::Dig),
             "seed {seed} attempt {k}: {:?}",
             predicted.grasps
         );

@@ -489,6 +489,10 @@ async fn bad_inputs_get_invalid_argument_naming_the_field() {
             "gripper.max_opening",
             Box::new(|v| v["gripper"]["max_opening"] = 0.0.into()),
         ),
+        (
+            "gripper.kind",
+            Box::new(|v| v["gripper"]["kind"] = "forklift".into()),
+        ),
         ("max_grasps", Box::new(|v| v["max_grasps"] = 1000.into())),
         (
             "workspace.hold_min",
@@ -600,6 +604,10 @@ async fn bad_inputs_get_invalid_argument_naming_the_field() {
                     stride: 0,
                 })
             }),
+        ),
+        (
+            "gripper.kind",
+            Box::new(|r| r.gripper.as_mut().unwrap().kind = "forklift".into()),
         ),
         (
             "workspace.hold_min",

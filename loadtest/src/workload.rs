@@ -113,6 +113,8 @@ pub fn pb_request(f: &Workframe, with_depth: bool, timeout_ms: u64) -> pb::PlanR
             jaw_width: s.gripper.jaw_width,
             finger_depth: s.gripper.finger_depth,
             jaw_thickness: 0.0,
+            // Unspecified, as in the load figures measured before `kind` existed.
+            ..Default::default()
         }),
         workspace: s.structure.as_ref().map(|h| pb::Workspace {
             hold_min: h.hold.min.to_vec(),

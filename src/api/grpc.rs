@@ -4,7 +4,7 @@
 use super::pb;
 use crate::error::ServiceError;
 use crate::frame::EncodedImage;
-use crate::grasp::{GripperSpec, Workspace};
+use crate::grasp::{GripperKind, GripperSpec, Workspace};
 use crate::service::{Engine, PlanResponse, RawCamera, RawPlanRequest};
 use crate::telemetry;
 use std::sync::Arc;
@@ -86,16 +86,29 @@ pub fn raw_request(
         }),
         None => None,
     };
-    let gripper = req.gripper.map(|g| GripperSpec {
-        max_opening: g.max_opening,
-        jaw_width: g.jaw_width,
-        finger_depth: g.finger_depth,
-        jaw_thickness: if g.jaw_thickness > 0.0 {
-            g.jaw_thickness
-        } else {
-            GripperSpec::DEFAULT_THICKNESS_RATIO * g.jaw_width
-        },
-    });
+    let gripper = match req.gripper {
+        Some(g) => Some(GripperSpec {
+            max_opening: g.max_opening,
+            jaw_width: g.jaw_width,
+            finger_depth: g.finger_depth,
+            jaw_thickness: if g.jaw_thickness > 0.0 {
+                g.jaw_thickness
+            } else {
+                GripperSpec::DEFAULT_THICKNESS_RATIO * g.jaw_width
+            },
+            kind: GripperKind::parse(&g.kind).ok_or_else(|| {
+                ServiceError::invalid(
+                    "gripper.kind",
+                    format!(
+                        "unknown kind {:?}; expected one of {}",
+                        g.kind,
+                        GripperKind::NAMES.join(", ")
+                    ),
+                )
+            })?,
+        }),
+        None => None,
+    };
     let timeout = (req.timeout_ms > 0).then(|| Duration::from_millis(req.timeout_ms as u64));
     Ok((
         RawPlanRequest {

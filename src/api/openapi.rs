@@ -1,6 +1,7 @@
 //! The OpenAPI 3 description of the HTTP API, built from the same names the
 //! handlers use; tests check that it lists every route the router serves.
 
+use crate::grasp::GripperKind;
 use serde_json::{json, Value};
 
 fn image_schema(encodings: &[&str]) -> Value {
@@ -101,7 +102,9 @@ pub fn document() -> Value {
                             "required": ["max_opening", "jaw_width", "finger_depth"],
                             "properties": {
                                 "max_opening": {"type": "number"}, "jaw_width": {"type": "number"},
-                                "finger_depth": {"type": "number"}, "jaw_thickness": {"type": "number"}
+                                "finger_depth": {"type": "number"}, "jaw_thickness": {"type": "number"},
+                                "kind": {"type": "string", "enum": GripperKind::NAMES,
+                                         "description": "clamshell_grab digs bulk only; two_jaw_grab, tongs and parallel_jaw pick unit loads only; unspecified (the default) lets the scene decide"}
                             }
                         },
                         "workspace": {

@@ -27,6 +27,8 @@ use super::heightmap::Rect;
 use super::score::{dig_confidence, GraspFeatures};
 use super::segment::SegmentKind;
 use super::{coverage, pixel_area, top_down_grasp, Context, Grasp, GraspKind, RejectCounts};
+use crate::camera::CameraModel;
+use nalgebra::Point3;
 
 /// Yaws tried per bite, over 180°.
 const DIG_YAWS: usize = 4;
@@ -359,6 +361,8 @@ fn approach_max(
 /// tips inside the open footprint. On a peak this takes the whole crest,
 /// on a slope the uphill jaw sets the depth.
 struct Bite {
+    /// Share of the jaws' footprints outside the image (see [`out_of_view`]).
+    out_of_view: f64,
     /// Material above the jaw tips inside the open footprint, m³.
     volume: f64,
     /// Closing axis of this yaw.
@@ -404,6 +408,7 @@ fn bite(ctx: &Context, centre: [f64; 2], level: f64, range: (f64, f64), id: u32)
         if reach < 0.0 {
             continue;
         }
+        let out_of_view = out_of_view(ctx.camera, &jaws, level);
         // Where the jaws land sets the bite. A jaw over unseen material
         // (behind a cone, in a sensor hole) gives no height; the other jaw
         // then decides, and the unseen share lowers the confidence. Material
@@ -464,6 +469,7 @@ fn bite(ctx: &Context, centre: [f64; 2], level: f64, range: (f64, f64), id: u32)
         let volume = above / known as f64 * mo * jw;
         if best.as_ref().is_none_or(|b| volume > b.volume) {
             best = Some(Bite {
+                out_of_view,
                 volume,
                 axis,
                 z_tip,
@@ -490,6 +496,7 @@ fn bite(ctx: &Context, centre: [f64; 2], level: f64, range: (f64, f64), id: u32)
         height: level - floor_here,
         width_cells: mo / hm.cell,
         fill_ratio: (volume / (mo * jw * fd)).min(1.0),
+        edge_rim: b.out_of_view,
         height_rank: if hi > lo {
             ((level - lo) / (hi - lo)).clamp(0.0, 1.0)
         } else {
@@ -509,4 +516,68 @@ fn bite(ctx: &Context, centre: [f64; 2], level: f64, range: (f64, f64), id: u32)
         Some(volume),
         ctx.camera,
     ))
+}
+
+/// Share of the jaws' footprints, at height `z`, that the camera does not
+/// see (outside the image or behind it). A jaw out of view lands on material
+/// nobody measured: on hold depth (seeds 11–18) the grab's true landing was
+/// out of view in 9 of the 16 bites that took less than half the capacity,
+/// their estimates 1.6–7.5 times the truth (a heap rising on out of the view).
+fn out_of_view(camera: &CameraModel, jaws: &[JawBox; 2], z: f64) -> f64 {
+    // 3 × 5 points over each jaw: corners, edge midpoints and the centre line.
+    const S: usize = 3;
+    const T: usize = 5;
+    let (w, h) = (camera.width as f64, camera.height as f64);
+    let mut out = 0;
+    for j in jaws {
+        let r = &j.rect;
+        let [ax, ay] = r.axis;
+        for a in 0..S {
+            let s = r.s_range.0 + (r.s_range.1 - r.s_range.0) * a as f64 / (S - 1) as f64;
+            for b in 0..T {
+                let t = r.t_range.0 + (r.t_range.1 - r.t_range.0) * b as f64 / (T - 1) as f64;
+                let p = Point3::new(
+                    r.centre[0] + ax * s - ay * t,
+                    r.centre[1] + ay * s + ax * t,
+                    z,
+                );
+                let seen = camera
+                    .world_to_pixel(&p)
+                    .is_some_and(|(u, v, _)| u >= -0.5 && v >= -0.5 && u < w - 0.5 && v < h - 0.5);
+                out += usize::from(!seen);
+            }
+        }
+    }
+    out as f64 / (2 * S * T) as f64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::RigidTransform;
+    use nalgebra::{Matrix3, Vector3};
+
+    #[test]
+    fn jaws_beyond_the_image_edge_count_as_out_of_view() {
+        // Looking straight down from 20 m: the view spans ±16 m × ±12 m on z = 0.
+        let camera = CameraModel {
+            width: 320,
+            height: 240,
+            fx: 200.0,
+            fy: 200.0,
+            cx: 159.5,
+            cy: 119.5,
+            camera_to_world: RigidTransform::from_parts(
+                &Matrix3::new(1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0),
+                &Vector3::new(0.0, 0.0, 20.0),
+            ),
+        };
+        let jaws = |x: f64| JawBox::pair([x, 0.0], [1.0, 0.0], 2.5, 0.3, 2.5, 0.0, 1.0);
+        assert_eq!(out_of_view(&camera, &jaws(0.0), 0.0), 0.0);
+        // Centred 14 m out, the +x jaw (16.5–16.8 m) is beyond the edge, the other is not.
+        assert_eq!(out_of_view(&camera, &jaws(14.0), 0.0), 0.5);
+        assert_eq!(out_of_view(&camera, &jaws(30.0), 0.0), 1.0);
+        // Higher up the view is narrower: at 10 m it spans ±8 m.
+        assert_eq!(out_of_view(&camera, &jaws(7.0), 10.0), 0.5);
+    }
 }

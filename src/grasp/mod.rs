@@ -68,7 +68,61 @@ impl DepthImage {
     }
 }
 
-/// The tool: a two-jaw grab, tongs or a parallel-jaw gripper.
+/// What the tool on the crane is, when the client says: it fixes what the
+/// planner may propose. A crane controller knows its tool, and no scene tells
+/// a grab's work from tongs' as surely (a heap seen in part looks like one
+/// uneven load; loads stowed wall to wall look like a level of material).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GripperKind {
+    /// Not given: bulk is told from unit cargo by the scene, and both may be planned.
+    #[default]
+    Unspecified,
+    /// A clamshell grab: bites into bulk cargo only; everything in view not
+    /// hold structure is taken for material.
+    ClamshellGrab,
+    /// A two-jaw grab for unit loads: picks only.
+    TwoJawGrab,
+    /// Tongs (coils, bales, drums): picks only.
+    Tongs,
+    /// A parallel-jaw gripper (the bench): picks only.
+    ParallelJaw,
+}
+
+impl GripperKind {
+    /// Wire names, for error messages and the OpenAPI document.
+    pub const NAMES: [&'static str; 5] = [
+        "unspecified",
+        "clamshell_grab",
+        "two_jaw_grab",
+        "tongs",
+        "parallel_jaw",
+    ];
+
+    /// The kind named `name` ("" is unspecified, as proto3 sends a missing string).
+    pub fn parse(name: &str) -> Option<Self> {
+        Some(match name {
+            "" | "unspecified" => Self::Unspecified,
+            "clamshell_grab" => Self::ClamshellGrab,
+            "two_jaw_grab" => Self::TwoJawGrab,
+            "tongs" => Self::Tongs,
+            "parallel_jaw" => Self::ParallelJaw,
+            _ => return None,
+        })
+    }
+
+    /// Whether the tool digs bulk (`Some(true)`), picks unit loads
+    /// (`Some(false)`), or the scene must decide (`None`).
+    pub fn digs(self) -> Option<bool> {
+        match self {
+            Self::Unspecified => None,
+            Self::ClamshellGrab => Some(true),
+            Self::TwoJawGrab | Self::Tongs | Self::ParallelJaw => Some(false),
+        }
+    }
+}
+
+/// The tool: a clamshell grab, a two-jaw grab, tongs or a parallel-jaw gripper.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(from = "GripperWire")]
 pub struct GripperSpec {
@@ -80,6 +134,9 @@ pub struct GripperSpec {
     pub finger_depth: f64,
     /// Thickness of each jaw along the closing axis, metres (collision checks).
     pub jaw_thickness: f64,
+    /// What the tool is for, if the client says (see [`GripperKind`]).
+    #[serde(default)]
+    pub kind: GripperKind,
 }
 
 /// The wire form, where `jaw_thickness` may be missing (CONTRACT.md's example omits it).
@@ -94,6 +151,9 @@ struct GripperWire {
     /// Optional on the wire; defaults to a share of the jaw width.
     #[serde(default)]
     jaw_thickness: Option<f64>,
+    /// Optional on the wire; unspecified when missing.
+    #[serde(default)]
+    kind: GripperKind,
 }
 
 impl From<GripperWire> for GripperSpec {
@@ -105,6 +165,7 @@ impl From<GripperWire> for GripperSpec {
             jaw_thickness: w
                 .jaw_thickness
                 .unwrap_or(GripperSpec::DEFAULT_THICKNESS_RATIO * w.jaw_width),
+            kind: w.kind,
         }
     }
 }
@@ -122,6 +183,7 @@ impl GripperSpec {
             jaw_width,
             finger_depth,
             jaw_thickness: Self::DEFAULT_THICKNESS_RATIO * jaw_width,
+            kind: GripperKind::Unspecified,
         }
     }
 
@@ -145,6 +207,8 @@ impl From<&crate::sim::scene::Gripper> for GripperSpec {
             jaw_thickness: g
                 .jaw_thickness
                 .unwrap_or(Self::DEFAULT_THICKNESS_RATIO * g.jaw_width),
+            // The simulator writes the same names; an unknown one says nothing.
+            kind: GripperKind::parse(&g.kind).unwrap_or_default(),
         }
     }
 }
@@ -569,6 +633,7 @@ pub fn plan(req: &PlanRequest) -> PlanOutput {
         sigma: sigma as f32,
         max_opening: g.max_opening,
         prediction_only: req.prediction_only,
+        tool_digs: g.kind.digs(),
     };
     let seg = segment::segment(&hm, &h, &seg_params);
     let obstacles = obstacle_map(&hm, &h, seg_params.min_height, &cloud, &point_cell);
@@ -613,11 +678,16 @@ pub fn plan(req: &PlanRequest) -> PlanOutput {
         max_grasps: req.max_grasps,
     };
     let mut rejected = RejectCounts::default();
-    let mut grasps = candidates::picks(&ctx, &mut rejected);
+    // A grab only digs (everything in view is material to it) and jaws only pick.
+    let mut grasps = if g.kind.digs() == Some(true) {
+        Vec::new()
+    } else {
+        candidates::picks(&ctx, &mut rejected)
+    };
     // A grab bite is only planned into a known hold: without the hatch opening
     // it cannot be checked for the coaming, and a bench or deck has no bulk.
-    if ws.is_some() {
-        let flank_digs = !req.prediction_only;
+    if ws.is_some() && g.kind.digs() != Some(false) {
+        let flank_digs = !req.prediction_only && g.kind.digs().is_none();
         let bites = dig::digs(
             &ctx,
             &grasps,

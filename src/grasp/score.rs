@@ -37,8 +37,10 @@ pub struct GraspFeatures {
     pub tilt: f64,
     /// Share of the object's rim bordering unseen cells or the view's edge.
     pub hidden_rim: f64,
-    /// Approximate share of the object's rim on the image border: it runs
-    /// out of view, so its extent (and width) may be larger than measured.
+    /// Pick: approximate share of the object's rim on the image border: it
+    /// runs out of view, so its extent (and width) may be larger than
+    /// measured. Dig: share of the jaws' footprints out of view, where the
+    /// grab lands on material nobody measured.
     pub edge_rim: f64,
     /// Width in cells of the height map: below ~2 the width is mostly quantisation.
     pub width_cells: f64,
@@ -101,12 +103,17 @@ pub fn pick_confidence(f: &GraspFeatures) -> f64 {
 }
 
 /// Confidence of a grab bite into bulk material, in [0, 1]. The highest
-/// material is dug first (practice on grab unloaders), so height rank leads.
+/// material is dug first (practice on grab unloaders), so height rank leads,
+/// but a full bite on a lower level beats a thin crest (the fill counts
+/// linearly: its square root chose crests that took under half the capacity,
+/// hold depth seeds 11–26, 3 attempts of 240).
 pub fn dig_confidence(f: &GraspFeatures) -> f64 {
     let rank = 0.3 + 0.7 * f.height_rank.clamp(0.0, 1.0);
     // Material depth over the tank top, relative to a full bite.
     let depth = (f.height / f.grip_depth.max(1e-6)).clamp(0.3, 1.0);
-    let fill = f.fill_ratio.clamp(0.05, 1.0).sqrt();
+    let fill = f.fill_ratio.clamp(0.05, 1.0);
+    // A jaw out of view lands where nothing was measured.
+    let seen = (1.0 - f.edge_rim).clamp(0.0, 1.0);
     let valid = 0.35 + 0.65 * f.valid_share.clamp(0.0, 1.0);
     let unknown = 1.0 - 0.6 * f.unknown_share.clamp(0.0, 1.0);
     let clear = if f.clearance_tested > 0.0 {
@@ -114,7 +121,7 @@ pub fn dig_confidence(f: &GraspFeatures) -> f64 {
     } else {
         1.0
     };
-    (0.95 * rank * depth * fill * valid * unknown * clear).clamp(0.0, 1.0)
+    (0.95 * rank * depth * fill * valid * unknown * clear * seen).clamp(0.0, 1.0)
 }
 
 #[cfg(test)]
@@ -147,5 +154,35 @@ mod tests {
         // On a load 0.4 m tall, 0.24 m (60 % of it) is a full grip.
         let low = pick_confidence(&pick(0.24, 0.4));
         assert!((low - full).abs() < 1e-9, "{low} vs {full}");
+    }
+
+    /// A bite with 1 m fingers into material 2 m deep, measured throughout.
+    fn bite(height_rank: f64, fill_ratio: f64, out_of_view: f64) -> GraspFeatures {
+        GraspFeatures {
+            valid_share: 1.0,
+            grip_depth: 1.0,
+            height: 2.0,
+            height_rank,
+            fill_ratio,
+            edge_rim: out_of_view,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn a_full_bite_below_the_crest_beats_a_half_empty_one_on_it() {
+        let crest = dig_confidence(&bite(1.0, 0.5, 0.0));
+        let full_lower = dig_confidence(&bite(0.5, 1.0, 0.0));
+        assert!(full_lower > crest, "{full_lower} vs {crest}");
+        // Between equal bites the higher still wins.
+        assert!(dig_confidence(&bite(1.0, 1.0, 0.0)) > full_lower);
+    }
+
+    #[test]
+    fn a_jaw_out_of_view_costs_its_share_of_the_confidence() {
+        let seen = dig_confidence(&bite(1.0, 1.0, 0.0));
+        let half = dig_confidence(&bite(1.0, 1.0, 0.5));
+        assert!((half - 0.5 * seen).abs() < 1e-9, "{half} vs {seen}");
+        assert_eq!(dig_confidence(&bite(1.0, 1.0, 1.0)), 0.0);
     }
 }

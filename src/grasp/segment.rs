@@ -48,6 +48,10 @@ pub struct SegmentParams {
     /// The depth is a prediction alone: bulk only where material fills the
     /// view (see [`PREDICTED_BULK_SHARE`]).
     pub prediction_only: bool,
+    /// The tool digs (`Some(true)`: all material is bulk), picks
+    /// (`Some(false)`: nothing is bulk), or the scene decides (`None`); see
+    /// [`super::GripperKind::digs`].
+    pub tool_digs: Option<bool>,
 }
 
 /// What a segment is.
@@ -264,7 +268,9 @@ pub fn segment(hm: &HeightMap, h: &[f32], p: &SegmentParams) -> Segmentation {
     // Half material over a wide view, or nearly all material over a close one
     // (unit cargo always leaves floor in view between and around its loads).
     let share = fg_cells as f64 / observed.max(1) as f64;
-    let whole_view_bulk = if p.prediction_only {
+    let whole_view_bulk = if let Some(digs) = p.tool_digs {
+        digs
+    } else if p.prediction_only {
         share > PREDICTED_BULK_SHARE && fg_area > 0.5 * mo * mo
     } else {
         (share > 0.5 && fg_area > 10.0 * mo * mo)
@@ -332,6 +338,7 @@ fn describe(hm: &HeightMap, h: &[f32], cells: Vec<u32>, p: &SegmentParams) -> Se
     {
         SegmentKind::Structure
     } else if !p.prediction_only
+        && p.tool_digs.is_none()
         && ((extent_minor > 2.0 * mo && area > 6.0 * mo * mo)
             || (area > 2.0 * mo * mo && extent_minor > mo && top_share < 0.25))
     {
@@ -497,6 +504,7 @@ mod tests {
             sigma,
             max_opening: 0.5,
             prediction_only: false,
+            tool_digs: None,
         };
         let lumpy = |bare_share: f64| {
             let (mut hm, _) = noisy_floor(sigma, 3);
@@ -543,6 +551,7 @@ mod tests {
                 sigma,
                 max_opening: 0.05,
                 prediction_only,
+                tool_digs: None,
             };
             let (mut hm, _) = noisy_floor(sigma, 5);
             for k in 0..hm.len() {
@@ -572,6 +581,7 @@ mod tests {
             sigma,
             max_opening: 0.085,
             prediction_only: false,
+            tool_digs: None,
         };
         let (mut detected, mut speckle) = (0, 0);
         for seed in 0..20 {

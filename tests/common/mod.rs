@@ -237,6 +237,7 @@ pub fn pb_request(f: &SimFrame, frame_id: &str, with_depth: bool) -> pb::PlanReq
             jaw_width: g.jaw_width,
             finger_depth: g.finger_depth,
             jaw_thickness: 0.0,
+            ..Default::default()
         }),
         max_grasps: 5,
         floor_z: Some(0.0),
