@@ -237,7 +237,8 @@ pub fn pb_request(f: &SimFrame, frame_id: &str, with_depth: bool) -> pb::PlanReq
             jaw_width: g.jaw_width,
             finger_depth: g.finger_depth,
             jaw_thickness: 0.0,
-            ..Default::default()
+            // The tool, as a crane controller names it.
+            kind: g.kind.clone(),
         }),
         max_grasps: 5,
         floor_z: Some(0.0),
