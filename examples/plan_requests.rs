@@ -40,7 +40,7 @@ fn main() -> anyhow::Result<()> {
         "depth": {"encoding": "png16_mm", "data": b64(&png)},
         "camera": {"fx": c.fx, "fy": c.fy, "cx": c.cx, "cy": c.cy,
                    "camera_to_world": {"rotation": c.camera_to_world.rotation, "translation": c.camera_to_world.translation}},
-        "gripper": {"max_opening": g.max_opening, "jaw_width": g.jaw_width, "finger_depth": g.finger_depth},
+        "gripper": {"max_opening": g.max_opening, "jaw_width": g.jaw_width, "finger_depth": g.finger_depth, "kind": g.kind},
         "workspace": {"hold_min": st.hold.min, "hold_max": st.hold.max, "hatch_min": st.hatch.min, "hatch_max": st.hatch.max, "hatch_z": st.hatch.z},
         "max_grasps": 3
     });
