@@ -9,13 +9,18 @@
 //! 3. [`segment`]: foreground components with a height-step threshold,
 //!    classed as unit cargo, bulk or structure (a mostly-material view is
 //!    bulk as a whole); unit segments are peeled into top layers (objects).
+//!    A tool the request names ([`GripperKind`]) overrides the scene: a
+//!    clamshell grab takes all material for bulk and only digs; jaws and
+//!    tongs see no bulk and only pick.
 //! 4. [`candidates`]: per object, a plane and principal axes of its top-layer
 //!    points; jaws closing across the narrowest direction and five more yaws;
 //!    each checked by [`collision`] against the height map (with free-space
 //!    evidence for unseen cells; background cells count at the floor plane's
 //!    height, not their noisy maximum) and the hatch, scored by [`score`].
 //! 5. [`dig`]: for bulk, bites at the highest reachable material, clear of
-//!    the coaming by half the grab's opening plus a clearance.
+//!    the coaming by half the grab's opening plus a clearance; a bite whose
+//!    jaws would land out of the camera's view loses that share of its
+//!    confidence.
 //!
 //! Conventions (CONTRACT.md "The plan"): world frame, metres; approach is
 //! always top-down [0, 0, −1]. `position` is the grasp centre: midway between
