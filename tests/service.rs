@@ -493,6 +493,13 @@ async fn bad_inputs_get_invalid_argument_naming_the_field() {
             "gripper.kind",
             Box::new(|v| v["gripper"]["kind"] = "forklift".into()),
         ),
+        (
+            "workspace",
+            Box::new(|v| {
+                v["gripper"]["kind"] = "clamshell_grab".into();
+                v.as_object_mut().unwrap().remove("workspace");
+            }),
+        ),
         ("max_grasps", Box::new(|v| v["max_grasps"] = 1000.into())),
         (
             "workspace.hold_min",
@@ -608,6 +615,13 @@ async fn bad_inputs_get_invalid_argument_naming_the_field() {
         (
             "gripper.kind",
             Box::new(|r| r.gripper.as_mut().unwrap().kind = "forklift".into()),
+        ),
+        (
+            "workspace",
+            Box::new(|r| {
+                r.gripper.as_mut().unwrap().kind = "clamshell_grab".into();
+                r.workspace = None;
+            }),
         ),
         (
             "workspace.hold_min",

@@ -5,7 +5,7 @@ use super::Decoded;
 use crate::camera::{CameraModel, RigidTransform};
 use crate::error::ServiceError;
 use crate::frame::{decode_depth, decode_rgb, DecodeLimits, EncodedImage};
-use crate::grasp::{GripperSpec, Workspace};
+use crate::grasp::{GripperKind, GripperSpec, Workspace};
 
 /// Camera as requests carry it; sizes come from the images.
 #[derive(Debug, Clone, Default)]
@@ -226,6 +226,14 @@ pub fn validate(
             .ok_or_else(|| ServiceError::invalid("gripper", "is required"))?,
     )?;
     let workspace = raw.workspace.as_ref().map(workspace).transpose()?;
+    if gripper.kind == GripperKind::ClamshellGrab && workspace.is_none() {
+        // A bite is only planned into a known hold (checked against the
+        // coaming); without one the grab would get an empty plan, silently.
+        return Err(ServiceError::invalid(
+            "workspace",
+            "is required with gripper.kind clamshell_grab (bites are checked against the hatch)",
+        ));
+    }
     let floor_z = finite(
         "floor_z",
         raw.floor_z

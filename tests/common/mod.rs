@@ -240,6 +240,14 @@ pub fn pb_request(f: &SimFrame, frame_id: &str, with_depth: bool) -> pb::PlanReq
             // The tool, as a crane controller names it.
             kind: g.kind.clone(),
         }),
+        // The hold, as the controller knows it (a grab's bites need it).
+        workspace: f.frame.scene.structure.as_ref().map(|h| pb::Workspace {
+            hold_min: h.hold.min.to_vec(),
+            hold_max: h.hold.max.to_vec(),
+            hatch_min: h.hatch.min.to_vec(),
+            hatch_max: h.hatch.max.to_vec(),
+            hatch_z: h.hatch.z,
+        }),
         max_grasps: 5,
         floor_z: Some(0.0),
         ..Default::default()
