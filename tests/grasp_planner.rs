@@ -753,44 +753,25 @@ fn the_tool_named_in_the_request_decides_between_digging_and_picking() {
     let cam = nadir_camera(0.0, 0.0, height, f);
     let mound = |x: f64, y: f64| (2.0 - 0.35 * x.hypot(y)).max(0.0);
     let depth = render_surface(&cam, height, mound);
-    let kinds = |kind: GripperKind| -> Vec<GraspKind> {
-        let out = plan_simple(&depth, &cam, &clamshell_grab(kind), Some(&wide_hold()), 0.0);
+    // What a tool of the grab's size, said to be `kind`, is planned to do.
+    let kinds = |depth: &DepthImage, kind: GripperKind| -> Vec<GraspKind> {
+        let out = plan_simple(depth, &cam, &clamshell_grab(kind), Some(&wide_hold()), 0.0);
         out.grasps.iter().map(|g| g.kind).collect()
     };
-    let grab = kinds(GripperKind::ClamshellGrab);
+    let grab = kinds(&depth, GripperKind::ClamshellGrab);
     assert!(
         !grab.is_empty() && grab.iter().all(|&k| k == GraspKind::Dig),
         "{grab:?}"
     );
-    let tongs = kinds(GripperKind::Tongs);
+    let tongs = kinds(&depth, GripperKind::Tongs);
     assert!(tongs.iter().all(|&k| k == GraspKind::Pick), "{tongs:?}");
-    // Material over the whole view, with tongs of the grab's size.
+    // Material over the whole view.
     let level = |x: f64, y: f64| 3.0 + 0.2 * (x * 0.7).sin() * (y * 0.5).cos();
     let depth = render_surface(&cam, height, level);
-    let out = plan_simple(
-        &depth,
-        &cam,
-        &clamshell_grab(GripperKind::Tongs),
-        Some(&wide_hold()),
-        0.0,
-    );
-    assert!(
-        out.grasps.iter().all(|g| g.kind == GraspKind::Pick),
-        "{:?}",
-        out.grasps
-    );
-    let out = plan_simple(
-        &depth,
-        &cam,
-        &clamshell_grab(GripperKind::Unspecified),
-        Some(&wide_hold()),
-        0.0,
-    );
-    assert!(
-        out.grasps.iter().any(|g| g.kind == GraspKind::Dig),
-        "{:?}",
-        out.diagnostics
-    );
+    let tongs = kinds(&depth, GripperKind::Tongs);
+    assert!(tongs.iter().all(|&k| k == GraspKind::Pick), "{tongs:?}");
+    let unsaid = kinds(&depth, GripperKind::Unspecified);
+    assert!(unsaid.contains(&GraspKind::Dig), "{unsaid:?}");
 }
 
 /// A cone of bulk at its 30° angle of repose whose apex lies beyond the

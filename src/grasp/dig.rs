@@ -408,7 +408,6 @@ fn bite(ctx: &Context, centre: [f64; 2], level: f64, range: (f64, f64), id: u32)
         if reach < 0.0 {
             continue;
         }
-        let out_of_view = out_of_view(ctx.camera, &jaws, level);
         // Where the jaws land sets the bite. A jaw over unseen material
         // (behind a cone, in a sensor hole) gives no height; the other jaw
         // then decides, and the unseen share lowers the confidence. Material
@@ -469,7 +468,7 @@ fn bite(ctx: &Context, centre: [f64; 2], level: f64, range: (f64, f64), id: u32)
         let volume = above / known as f64 * mo * jw;
         if best.as_ref().is_none_or(|b| volume > b.volume) {
             best = Some(Bite {
-                out_of_view,
+                out_of_view: out_of_view(ctx.camera, &jaws, level),
                 volume,
                 axis,
                 z_tip,
@@ -531,16 +530,12 @@ fn out_of_view(camera: &CameraModel, jaws: &[JawBox; 2], z: f64) -> f64 {
     let mut out = 0;
     for j in jaws {
         let r = &j.rect;
-        let [ax, ay] = r.axis;
         for a in 0..S {
             let s = r.s_range.0 + (r.s_range.1 - r.s_range.0) * a as f64 / (S - 1) as f64;
             for b in 0..T {
                 let t = r.t_range.0 + (r.t_range.1 - r.t_range.0) * b as f64 / (T - 1) as f64;
-                let p = Point3::new(
-                    r.centre[0] + ax * s - ay * t,
-                    r.centre[1] + ay * s + ax * t,
-                    z,
-                );
+                let [x, y] = r.at(s, t);
+                let p = Point3::new(x, y, z);
                 let seen = camera
                     .world_to_pixel(&p)
                     .is_some_and(|(u, v, _)| u >= -0.5 && v >= -0.5 && u < w - 0.5 && v < h - 0.5);

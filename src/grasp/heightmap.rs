@@ -45,21 +45,22 @@ pub struct Rect {
 }
 
 impl Rect {
+    /// The world xy of the point `s` along the axis and `t` across it.
+    pub fn at(&self, s: f64, t: f64) -> [f64; 2] {
+        let [ax, ay] = self.axis;
+        [
+            self.centre[0] + s * ax - t * ay,
+            self.centre[1] + s * ay + t * ax,
+        ]
+    }
+
     /// The four corners in world xy.
     pub fn corners(&self) -> [[f64; 2]; 4] {
-        let [ax, ay] = self.axis;
-        let (px, py) = (-ay, ax);
-        let at = |s: f64, t: f64| {
-            [
-                self.centre[0] + s * ax + t * px,
-                self.centre[1] + s * ay + t * py,
-            ]
-        };
         [
-            at(self.s_range.0, self.t_range.0),
-            at(self.s_range.1, self.t_range.0),
-            at(self.s_range.1, self.t_range.1),
-            at(self.s_range.0, self.t_range.1),
+            self.at(self.s_range.0, self.t_range.0),
+            self.at(self.s_range.1, self.t_range.0),
+            self.at(self.s_range.1, self.t_range.1),
+            self.at(self.s_range.0, self.t_range.1),
         ]
     }
 

@@ -629,6 +629,7 @@ pub fn plan(req: &PlanRequest) -> PlanOutput {
         .collect();
 
     let fd = g.finger_depth;
+    let tool_digs = g.kind.digs();
     let seg_params = SegmentParams {
         min_height: (3.0 * sigma).max(0.003 * range) as f32,
         min_block_height: (1.5 * sigma).max(0.003 * range) as f32,
@@ -638,7 +639,7 @@ pub fn plan(req: &PlanRequest) -> PlanOutput {
         sigma: sigma as f32,
         max_opening: g.max_opening,
         prediction_only: req.prediction_only,
-        tool_digs: g.kind.digs(),
+        tool_digs,
     };
     let seg = segment::segment(&hm, &h, &seg_params);
     let obstacles = obstacle_map(&hm, &h, seg_params.min_height, &cloud, &point_cell);
@@ -684,15 +685,15 @@ pub fn plan(req: &PlanRequest) -> PlanOutput {
     };
     let mut rejected = RejectCounts::default();
     // A grab only digs (everything in view is material to it) and jaws only pick.
-    let mut grasps = if g.kind.digs() == Some(true) {
+    let mut grasps = if tool_digs == Some(true) {
         Vec::new()
     } else {
         candidates::picks(&ctx, &mut rejected)
     };
     // A grab bite is only planned into a known hold: without the hatch opening
     // it cannot be checked for the coaming, and a bench or deck has no bulk.
-    if ws.is_some() && g.kind.digs() != Some(false) {
-        let flank_digs = !req.prediction_only && g.kind.digs().is_none();
+    if ws.is_some() && tool_digs != Some(false) {
+        let flank_digs = !req.prediction_only && tool_digs.is_none();
         let bites = dig::digs(
             &ctx,
             &grasps,
