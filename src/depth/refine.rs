@@ -12,7 +12,13 @@
 //!    so shading and shadows stay plane) and of log brightness.
 //! 2. A pixel whose chromaticity lies beyond [`COLOUR_SIGMAS`] spreads of the
 //!    plane's, or which is that much brighter, belongs to an object (same
-//!    split: pixel precision 0.85, recall 0.75, against 0.39 and 0.65).
+//!    split: pixel precision 0.85, recall 0.75, against 0.39 and 0.65). So does
+//!    one the prediction lifts off the plane whose colour lies beyond
+//!    [`LIFTED_COLOUR_SIGMAS`]: two weak cues that agree. A hold's rusty,
+//!    streaked tank top has a wide spread, and a brown coil or a grey bale on
+//!    it stayed below eight; unseen by colour, the load was put on the plane.
+//!    The chromaticity's spread includes the 8-bit quantisation's, which is
+//!    large in dark pixels (a dim hold's texture cells came out as objects).
 //! 3. Each object component takes the median of the prediction's height over
 //!    it, at least [`MIN_OBJECT_HEIGHT`] of the camera's height, as a flat top.
 //!    Only its top face keeps that height (see the side-face test in the code).
@@ -48,6 +54,18 @@ pub const MIN_PLANE_SHARE: f64 = 0.3;
 /// test split (seed 3000): 4 → pixel precision 0.70, recall 0.83; 8 → 0.85,
 /// 0.75; 12 → 0.91, 0.69.
 pub const COLOUR_SIGMAS: f32 = 8.0;
+/// Robust spreads beyond which the colour of a pixel the prediction lifts off
+/// the plane (by at least [`ON_PLANE`]) is not the plane's; brighter or darker.
+/// Successes of 135 bench and 375 hold rgb attempts, with the quantisation
+/// floor, for seeds 11, 12 and 13: 74, 69, 75 and 100, 91, 84 (before: 70, 68,
+/// 71 and 83, 78, 61). Without the floor, seed 11: 73 and 98; 4 spreads: 72
+/// and 99, 6: 69 and 93; a lift of 0.5 % or 1.5 % instead of 1 %: 73 and 93,
+/// 71 and 88.
+pub const LIFTED_COLOUR_SIGMAS: f32 = 5.0;
+/// A pixel's chromaticity is uncertain by this many grey levels over the sum of
+/// its channels: rounding to 8 bits. Seed 11 with 1, 2 and 4: bench 74, 73, 67;
+/// hold 100, 92, 77.
+const QUANTISATION_LEVELS: f32 = 1.0;
 /// Pixels the prediction puts within this share of the camera's height of the
 /// plane are put on it; higher ones (a hold's walls and coaming, a load the
 /// colour did not see) keep the prediction. Hold rgb successes of 375, seeds
@@ -123,7 +141,7 @@ pub fn refine_on_plane(
     let object: Vec<bool> = rgb
         .pixels()
         .zip(&rise)
-        .map(|(px, r)| !r.is_nan() && colour.is_object(px.0))
+        .map(|(px, &r)| !r.is_nan() && colour.is_object(px.0, r >= ON_PLANE))
         .collect();
     let min_pixels = (MIN_COMPONENT_PIXELS * (w * h) as f64 / (320.0 * 240.0)).max(1.0) as usize;
     let mut objects = super::components4(&object, w, h);
@@ -252,13 +270,22 @@ impl ColourModel {
         }
     }
 
-    fn is_object(&self, px: [u8; 3]) -> bool {
+    /// Whether `px` is an object's colour; `lifted`: the prediction lifts it off the plane.
+    fn is_object(&self, px: [u8; 3], lifted: bool) -> bool {
         let (c, l) = chroma_of(px);
-        let d2: f32 = (0..3)
-            .map(|i| ((c[i] - self.chroma[i]) / self.chroma_spread[i]).powi(2))
-            .sum();
-        d2 > COLOUR_SIGMAS * COLOUR_SIGMAS
-            || (l - self.brightness) / self.brightness_spread > COLOUR_SIGMAS
+        // The sum of the channels (+1 each) is e^l.
+        let quantisation = QUANTISATION_LEVELS / l.exp();
+        let chroma: f32 = (0..3)
+            .map(|i| {
+                (c[i] - self.chroma[i]).powi(2)
+                    / (self.chroma_spread[i].powi(2) + quantisation * quantisation)
+            })
+            .sum::<f32>()
+            .sqrt();
+        let brightness = (l - self.brightness) / self.brightness_spread;
+        chroma > COLOUR_SIGMAS
+            || brightness > COLOUR_SIGMAS
+            || (lifted && chroma.max(brightness.abs()) > LIFTED_COLOUR_SIGMAS)
     }
 }
 
@@ -288,12 +315,16 @@ mod tests {
 
     /// A blue table with sensor-like noise and a red square `(u0, v0, side)`.
     fn image(square: (u32, u32, u32)) -> RgbImage {
+        image_with(square, [170, 40, 30])
+    }
+
+    fn image_with(square: (u32, u32, u32), colour: [i32; 3]) -> RgbImage {
         let mut rng = Rng::new(3);
         let (u0, v0, s) = square;
         RgbImage::from_fn(320, 240, |u, v| {
             let n = (rng.normal() * 3.0) as i32;
             let c = if (u0..u0 + s).contains(&u) && (v0..v0 + s).contains(&v) {
-                [170, 40, 30]
+                colour
             } else {
                 [60, 110, 160]
             };
@@ -354,6 +385,56 @@ mod tests {
         for k in (0..depth.len()).filter(|&k| !on_square(k)) {
             assert_eq!(depth[k], plane[k]);
         }
+    }
+
+    #[test]
+    fn a_load_near_the_planes_colour_counts_where_the_prediction_lifts_it() {
+        let cam = camera();
+        let square = (200, 100, 40);
+        // A little greener than the table: within eight spreads, beyond five.
+        let rgb = image_with(square, [60, 119, 160]);
+        let on_plane = vec![true; 320 * 240];
+        let colour = ColourModel::fit(&rgb, &on_plane);
+        let centre = [60, 119, 160];
+        assert!(!colour.is_object(centre, false) && colour.is_object(centre, true));
+        // A flat prediction: the colour alone is too weak, nothing is raised.
+        let mut flat = prediction(&[]);
+        let r = refine_on_plane(&rgb, &mut flat, &cam, PLANE_Z).unwrap();
+        assert_eq!(r.colour_objects, 0, "{r:?}");
+        // The prediction's mound over it confirms the colour: one object, on the square.
+        let mut depth = prediction(&[(220.0, 120.0, 0.05)]);
+        let r = refine_on_plane(&rgb, &mut depth, &cam, PLANE_Z).unwrap();
+        assert_eq!(r.colour_objects, 1, "{r:?}");
+        let plane = plane_depth(&cam, 1.0);
+        let raised = (0..depth.len()).filter(|&k| depth[k] < plane[k]);
+        assert!(raised.clone().count() > 1000);
+        assert!(raised.into_iter().all(|k| {
+            let (u, v) = ((k % 320) as u32, (k / 320) as u32);
+            (200..240).contains(&u) && (100..140).contains(&v)
+        }));
+    }
+
+    #[test]
+    fn the_grain_of_a_dim_stretch_of_plane_is_not_an_object() {
+        // Most of the table is lit, a stretch of it lies in shadow at a tenth of
+        // the light: rounding to 8 bits spreads the shadow's chromaticity wide.
+        let mut rng = Rng::new(5);
+        let rgb = RgbImage::from_fn(320, 240, |u, _| {
+            let light = if u < 240 { 10.0 } else { 1.0 };
+            let base = [6.0, 9.0, 12.0];
+            image::Rgb(
+                base.map(|c: f64| (c * light + rng.normal() * 0.6).round().clamp(0.0, 255.0) as u8),
+            )
+        });
+        let colour = ColourModel::fit(&rgb, &vec![true; 320 * 240]);
+        let objects = rgb
+            .pixels()
+            .filter(|p| colour.is_object(p.0, false))
+            .count();
+        assert!(
+            objects < 320 * 240 / 1000,
+            "{objects} pixels taken for objects"
+        );
     }
 
     #[test]
