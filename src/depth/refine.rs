@@ -230,10 +230,11 @@ struct ColourModel {
     brightness_spread: f32,
 }
 
+/// Chromaticity and the sum of the channels (each + 1, so never 0).
 fn chroma_of(px: [u8; 3]) -> ([f32; 3], f32) {
     let c = px.map(|v| v as f32 + 1.0);
     let s = c[0] + c[1] + c[2];
-    ([c[0] / s, c[1] / s, c[2] / s], s.ln())
+    ([c[0] / s, c[1] / s, c[2] / s], s)
 }
 
 fn median_spread(mut v: Vec<f32>) -> (f32, f32) {
@@ -256,11 +257,11 @@ impl ColourModel {
         let n = plane.iter().filter(|&&p| p).count();
         let step = n.div_ceil(MODEL_SAMPLES).max(1);
         for (px, _) in rgb.pixels().zip(plane).filter(|(_, &p)| p).step_by(step) {
-            let (c, l) = chroma_of(px.0);
+            let (c, sum) = chroma_of(px.0);
             for i in 0..3 {
                 ch[i].push(c[i]);
             }
-            ch[3].push(l);
+            ch[3].push(sum.ln());
         }
         let [r, g, b, l] = ch.map(median_spread);
         Self {
@@ -273,20 +274,21 @@ impl ColourModel {
 
     /// Whether `px` is an object's colour; `lifted`: the prediction lifts it off the plane.
     fn is_object(&self, px: [u8; 3], lifted: bool) -> bool {
-        let (c, l) = chroma_of(px);
-        // The sum of the channels (+1 each) is e^l.
-        let quantisation = QUANTISATION_LEVELS / l.exp();
-        let chroma: f32 = (0..3)
+        let (c, sum) = chroma_of(px);
+        let quantisation = QUANTISATION_LEVELS / sum;
+        // Squared distances: this runs for every pixel.
+        let chroma2: f32 = (0..3)
             .map(|i| {
                 (c[i] - self.chroma[i]).powi(2)
                     / (self.chroma_spread[i].powi(2) + quantisation * quantisation)
             })
-            .sum::<f32>()
-            .sqrt();
-        let brightness = (l - self.brightness) / self.brightness_spread;
-        chroma > COLOUR_SIGMAS
+            .sum();
+        let brightness = (sum.ln() - self.brightness) / self.brightness_spread;
+        chroma2 > COLOUR_SIGMAS * COLOUR_SIGMAS
             || brightness > COLOUR_SIGMAS
-            || (lifted && chroma.max(brightness.abs()) > LIFTED_COLOUR_SIGMAS)
+            || (lifted
+                && (chroma2 > LIFTED_COLOUR_SIGMAS * LIFTED_COLOUR_SIGMAS
+                    || brightness.abs() > LIFTED_COLOUR_SIGMAS))
     }
 }
 
