@@ -22,6 +22,11 @@
 //! 3. Each object component takes the median of the prediction's height over
 //!    it, at least [`MIN_OBJECT_HEIGHT`] of the camera's height, as a flat top.
 //!    Only its top face keeps that height (see the side-face test in the code).
+//!    This height is the weak part: over 887 flat-topped colour objects on hold
+//!    seed 11 frames it is 0.48 of the true height at the median (0.11–1.65
+//!    between the 10th and 90th percentiles). A low guess is the safer error
+//!    (the jaws go deeper, to the plane at most); raising every height by 1.3
+//!    lost 23 of 100 hold successes to fingertips above the true top.
 //! 4. Everything else near the plane lies on it, exactly: the plane is known,
 //!    and the prediction's ripples on it are what made phantom objects.
 //!
@@ -33,8 +38,10 @@
 //!
 //! Measured through `quaygrasp eval --mode rgb` (bench 135 attempts, hold 375,
 //! 10 calibration scenes): bench 27 → 70 (seed 11) and 29 → 68 (seed 12); hold
-//! 27 → 83 and 22 → 78 (with the planner's bulk rule for predictions). Sensor
-//! and fused frames never come here.
+//! 27 → 83 and 22 → 78 (with the planner's bulk rule for predictions). The
+//! lifted-colour rule and the quantisation floor then took bench to 74 and 69
+//! and hold to 100 and 91 (seed 13: 71 → 75, 61 → 84). Sensor and fused frames
+//! never come here.
 
 use image::RgbImage;
 
