@@ -328,6 +328,14 @@ mod tests {
         image_with(square, [170, 40, 30])
     }
 
+    /// Whether pixel `k` of a 320-wide frame lies on `square` `(u0, v0, side)`.
+    fn on(square: (u32, u32, u32), k: usize) -> bool {
+        let (u, v) = ((k % 320) as u32, (k / 320) as u32);
+        let (u0, v0, s) = square;
+        (u0..u0 + s).contains(&u) && (v0..v0 + s).contains(&v)
+    }
+
+    /// The table with a `colour` square, noise as in [`image`].
     fn image_with(square: (u32, u32, u32), colour: [i32; 3]) -> RgbImage {
         let mut rng = Rng::new(3);
         let (u0, v0, s) = square;
@@ -374,10 +382,7 @@ mod tests {
         let plane = plane_depth(&cam, 1.0);
         let raised: Vec<usize> = (0..depth.len()).filter(|&k| depth[k] < plane[k]).collect();
         // Everything raised is on the square: the phantom and the blur's skirt are plane again.
-        let on_square = |k: usize| {
-            let (u, v) = ((k % 320) as u32, (k / 320) as u32);
-            (200..240).contains(&u) && (100..140).contains(&v)
-        };
+        let on_square = |k: usize| on(square, k);
         assert!(raised.iter().all(|&k| on_square(k)));
         assert!(raised.len() > 1000, "{} pixels raised", raised.len());
         // The square's top stands at least the minimum height, one height for all of it.
@@ -402,11 +407,10 @@ mod tests {
         let cam = camera();
         let square = (200, 100, 40);
         // A little greener than the table: within eight spreads, beyond five.
-        let rgb = image_with(square, [60, 119, 160]);
-        let on_plane = vec![true; 320 * 240];
-        let colour = ColourModel::fit(&rgb, &on_plane);
-        let centre = [60, 119, 160];
-        assert!(!colour.is_object(centre, false) && colour.is_object(centre, true));
+        let greener = [60, 119, 160];
+        let rgb = image_with(square, greener.map(|c| c as i32));
+        let colour = ColourModel::fit(&rgb, &vec![true; 320 * 240]);
+        assert!(!colour.is_object(greener, false) && colour.is_object(greener, true));
         // A flat prediction: the colour alone is too weak, nothing is raised.
         let mut flat = prediction(&[]);
         let r = refine_on_plane(&rgb, &mut flat, &cam, PLANE_Z).unwrap();
@@ -418,10 +422,7 @@ mod tests {
         let plane = plane_depth(&cam, 1.0);
         let raised = (0..depth.len()).filter(|&k| depth[k] < plane[k]);
         assert!(raised.clone().count() > 1000);
-        assert!(raised.into_iter().all(|k| {
-            let (u, v) = ((k % 320) as u32, (k / 320) as u32);
-            (200..240).contains(&u) && (100..140).contains(&v)
-        }));
+        assert!(raised.into_iter().all(|k| on(square, k)));
     }
 
     #[test]
