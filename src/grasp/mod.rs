@@ -8,7 +8,9 @@
 //!    estimated from second differences, the floor plane fitted near `floor_z`.
 //! 3. [`segment`]: foreground components with a height-step threshold,
 //!    classed as unit cargo, bulk or structure (a mostly-material view is
-//!    bulk as a whole); unit segments are peeled into top layers (objects).
+//!    bulk as a whole); unit segments are peeled into top layers (objects),
+//!    and a layer that narrows to a neck (two loads across a bridged gap) is
+//!    split there.
 //!    A tool the request names ([`GripperKind`]) overrides the scene: a
 //!    clamshell grab takes all material for bulk and only digs; jaws and
 //!    tongs see no bulk and only pick.

@@ -17,6 +17,10 @@
 //!    of it (what the jaws can reach); a seed touching an existing object is
 //!    that object's flank and is walked downhill and claimed for it, so only
 //!    separate maxima (a second load beside the first) become new objects.
+//! 5. A top layer that narrows to a neck of a cell or two is split there
+//!    (`split_at_necks`): loads of one height side by side across a narrow
+//!    gap, which noise and the loads' flanks bridge in places, would
+//!    otherwise be one object whose centre lies in the gap.
 
 use super::fit::Moments;
 use super::heightmap::{HeightMap, UNKNOWN};
@@ -25,6 +29,14 @@ use super::heightmap::{HeightMap, UNKNOWN};
 pub const NONE: u32 = u32::MAX;
 /// Marks an owner entry as an object's flank rather than its top layer.
 const FLANK: u32 = 1 << 31;
+/// Marks a top-layer cell while [`split_at_necks`] shares the layer out.
+const PENDING: u32 = FLANK - 1;
+/// Least thickness (area over length, in cells) of an eroded top layer's
+/// component for it to count as a load of its own in [`split_at_necks`].
+const MIN_CORE_THICKNESS_CELLS: f64 = 1.5;
+/// Largest share of two parts' facing width along which they may meet and
+/// still be two loads, in [`split_at_necks`].
+const MAX_NECK_SHARE: f64 = 0.5;
 
 /// Thresholds the segmentation works with, all in metres.
 #[derive(Debug, Clone, Copy)]
@@ -155,6 +167,225 @@ fn neighbours(hm: &HeightMap, k: usize) -> impl Iterator<Item = usize> {
             let (a, b) = (i + di, j + dj);
             (a >= 0 && b >= 0 && a < nx && b < ny).then_some((b * nx + a) as usize)
         })
+}
+
+/// Splits a top layer where it narrows to a neck at most two cells wide: two
+/// loads side by side (sacks, drums, bales) across a gap of a cell or two,
+/// which the sensor's noise and the loads' own flanks bridge here and there.
+///
+/// The layer is eroded by one cell: a cell stays if each of its four edge
+/// neighbours is seen and foreground (in the layer, or in the segment below
+/// it; a noisy cell the layer left out is no edge). Each eroded component
+/// of at least `min_cells` that is thick too ([`MIN_CORE_THICKNESS_CELLS`])
+/// is a load's core, and every cell of the layer goes to the core it is
+/// nearest to by a walk inside the layer. [`rejoin_wide_necks`] then undoes
+/// splits that do not look like two loads. The parts take ids `first_id`,
+/// `first_id + 1`, … in `owner`.
+fn split_at_necks(
+    hm: &HeightMap,
+    h: &[f32],
+    label: &[u32],
+    cells: Vec<u32>,
+    owner: &mut [u32],
+    first_id: u32,
+    min_cells: usize,
+) -> Vec<Vec<u32>> {
+    let nx = hm.nx;
+    let core: Vec<u32> = cells
+        .iter()
+        .copied()
+        .filter(|&c| {
+            let c = c as usize;
+            let (i, j) = (c % nx, c / nx);
+            i > 0
+                && j > 0
+                && i + 1 < nx
+                && j + 1 < hm.ny
+                && [c - 1, c + 1, c - nx, c + nx]
+                    .iter()
+                    .all(|&q| label[q] != NONE && h[q] != UNKNOWN)
+        })
+        .collect();
+    // Label the cores' 8-connected components; `part` holds the component of
+    // each core cell (NONE until labelled), indexed through a local map.
+    let mut part: std::collections::HashMap<u32, u32> = core.iter().map(|&c| (c, NONE)).collect();
+    let mut comps: Vec<Vec<u32>> = Vec::new();
+    let mut stack = Vec::new();
+    for &c in &core {
+        if part[&c] != NONE {
+            continue;
+        }
+        let ci = comps.len() as u32;
+        let mut comp = vec![c];
+        part.insert(c, ci);
+        stack.push(c);
+        while let Some(x) = stack.pop() {
+            for q in neighbours(hm, x as usize) {
+                if part.get(&(q as u32)) == Some(&NONE) {
+                    part.insert(q as u32, ci);
+                    comp.push(q as u32);
+                    stack.push(q as u32);
+                }
+            }
+        }
+        comps.push(comp);
+    }
+    // A core must have a body: thick as well as large. One long load (a pipe
+    // bundle a few cells wide) or a ring (a coil's top seen eye to sky) erodes
+    // to a thread that breaks into pieces about a cell thick.
+    let thick = |comp: &Vec<u32>| {
+        let (x0, y0) = hm.centre(comp[0] as usize);
+        let mut m = Moments::with_origin([x0, y0, 0.0]);
+        for &c in comp {
+            let (x, y) = hm.centre(c as usize);
+            m.add(x, y, 0.0);
+        }
+        let length = m.axes().map_or(0.0, |a| (12.0 * a.var_major).sqrt()) + hm.cell;
+        comp.len() as f64 * hm.cell / length >= MIN_CORE_THICKNESS_CELLS
+    };
+    let big: Vec<&Vec<u32>> = comps
+        .iter()
+        .filter(|c| c.len() >= min_cells && thick(c))
+        .collect();
+    if big.len() < 2 {
+        return vec![cells];
+    }
+    // Grow the cores through the layer, breadth first, all at once.
+    for &c in &cells {
+        owner[c as usize] = PENDING;
+    }
+    let mut parts: Vec<Vec<u32>> = vec![Vec::new(); big.len()];
+    let mut queue = std::collections::VecDeque::new();
+    for (pi, comp) in big.iter().enumerate() {
+        for &c in comp.iter() {
+            owner[c as usize] = first_id + pi as u32;
+            parts[pi].push(c);
+            queue.push_back(c);
+        }
+    }
+    while let Some(c) = queue.pop_front() {
+        let id = owner[c as usize];
+        for q in neighbours(hm, c as usize) {
+            if owner[q] == PENDING {
+                owner[q] = id;
+                parts[(id - first_id) as usize].push(q as u32);
+                queue.push_back(q as u32);
+            }
+        }
+    }
+    // Cells no core reached (a speck joined only through a small core's
+    // cells): the first part keeps them.
+    for &c in &cells {
+        if owner[c as usize] == PENDING {
+            owner[c as usize] = first_id;
+            parts[0].push(c);
+        }
+    }
+    rejoin_wide_necks(hm, parts, owner, first_id)
+}
+
+/// Joins parts of a split layer again where they meet along more than
+/// [`MAX_NECK_SHARE`] of their facing width: one load narrowing a little (a
+/// long bundle seen at a slant), not two loads bridged in a few places.
+fn rejoin_wide_necks(
+    hm: &HeightMap,
+    parts: Vec<Vec<u32>>,
+    owner: &mut [u32],
+    first_id: u32,
+) -> Vec<Vec<u32>> {
+    let n = parts.len();
+    let centroid = |p: &Vec<u32>| {
+        let s = p.iter().fold([0.0, 0.0], |a, &c| {
+            let (x, y) = hm.centre(c as usize);
+            [a[0] + x, a[1] + y]
+        });
+        [s[0] / p.len() as f64, s[1] / p.len() as f64]
+    };
+    let centres: Vec<[f64; 2]> = parts.iter().map(centroid).collect();
+    // Each part must be solid about its centre, where the jaws will close: a
+    // ring (a coil's top, eye to sky) breaks into arcs whose centres lie near
+    // or off their rims. Then the layer stays whole.
+    let solid_centre = |pi: usize| {
+        let [x, y] = centres[pi];
+        hm.cell_of(x, y).is_some_and(|c| {
+            let (i, j) = (c % hm.nx, c / hm.nx);
+            i > 0
+                && j > 0
+                && i + 1 < hm.nx
+                && j + 1 < hm.ny
+                && [c, c - 1, c + 1, c - hm.nx, c + hm.nx]
+                    .iter()
+                    .all(|&q| owner[q] == first_id + pi as u32)
+        })
+    };
+    if !(0..n).all(solid_centre) {
+        let whole: Vec<u32> = parts.into_iter().flatten().collect();
+        for &c in &whole {
+            owner[c as usize] = first_id;
+        }
+        return vec![whole];
+    }
+    // Cells of part a touching part b, per ordered pair.
+    let mut touching = vec![0usize; n * n];
+    for (a, p) in parts.iter().enumerate() {
+        for &c in p {
+            let mut seen = vec![false; n];
+            for q in neighbours(hm, c as usize) {
+                let b = owner[q].wrapping_sub(first_id) as usize;
+                if b < n && b != a && !seen[b] {
+                    seen[b] = true;
+                    touching[a * n + b] += 1;
+                }
+            }
+        }
+    }
+    let mut root: Vec<usize> = (0..n).collect();
+    fn find(root: &mut [usize], i: usize) -> usize {
+        let mut i = i;
+        while root[i] != i {
+            root[i] = root[root[i]];
+            i = root[i];
+        }
+        i
+    }
+    for a in 0..n {
+        for b in a + 1..n {
+            let neck = touching[a * n + b].max(touching[b * n + a]);
+            if neck == 0 {
+                continue;
+            }
+            let d = [centres[b][0] - centres[a][0], centres[b][1] - centres[a][1]];
+            let len = (d[0] * d[0] + d[1] * d[1]).sqrt().max(1e-9);
+            let perp = [-d[1] / len, d[0] / len];
+            let facing = [a, b]
+                .iter()
+                .map(|&i| {
+                    let (lo, hi) = parts[i].iter().fold((f64::MAX, f64::MIN), |(lo, hi), &c| {
+                        let (x, y) = hm.centre(c as usize);
+                        let s = x * perp[0] + y * perp[1];
+                        (lo.min(s), hi.max(s))
+                    });
+                    hi - lo + hm.cell
+                })
+                .fold(f64::INFINITY, f64::min);
+            if neck as f64 * hm.cell > MAX_NECK_SHARE * facing {
+                let (ra, rb) = (find(&mut root, a), find(&mut root, b));
+                root[rb] = ra;
+            }
+        }
+    }
+    let mut merged: Vec<Vec<u32>> = vec![Vec::new(); n];
+    for (i, p) in parts.into_iter().enumerate() {
+        let r = find(&mut root, i);
+        merged[r].extend(p);
+    }
+    let merged: Vec<Vec<u32>> = merged.into_iter().filter(|p| !p.is_empty()).collect();
+    for (pi, p) in merged.iter().enumerate() {
+        for &c in p {
+            owner[c as usize] = first_id + pi as u32;
+        }
+    }
+    merged
 }
 
 /// Cells standing clear of the floor: above `min_height` (3σ), or above
@@ -416,20 +647,22 @@ fn peel(hm: &HeightMap, h: &[f32], p: &SegmentParams, seg: &mut Segmentation) {
                     }
                 }
             }
-            let mut hs_layer: Vec<f32> = cells.iter().map(|&c| h[c as usize]).collect();
-            let q = (hs_layer.len() * 9) / 10;
-            let q = q.min(hs_layer.len() - 1);
-            let (_, top, _) = hs_layer.select_nth_unstable_by(q, |a, b| a.total_cmp(b));
-            let top_h = *top;
-            objects.push(Object {
-                segment: si,
-                cells,
-                peak_h: hs,
-                cut_h: cut,
-                top_h,
-                hidden_rim: 0.0,
-                flank: Vec::new(),
-            });
+            for part in split_at_necks(hm, h, label, cells, &mut owner, id, p.min_cells) {
+                let mut hs_layer: Vec<f32> = part.iter().map(|&c| h[c as usize]).collect();
+                let q = (hs_layer.len() * 9) / 10;
+                let q = q.min(hs_layer.len() - 1);
+                let (_, top, _) = hs_layer.select_nth_unstable_by(q, |a, b| a.total_cmp(b));
+                let top_h = *top;
+                objects.push(Object {
+                    segment: si,
+                    cells: part,
+                    peak_h: hs,
+                    cut_h: cut,
+                    top_h,
+                    hidden_rim: 0.0,
+                    flank: Vec::new(),
+                });
+            }
         }
     }
     // Drop specks, then index the surviving layers.
@@ -605,5 +838,103 @@ mod tests {
         assert!(detected >= 15, "{detected} of 20");
         // Bare floor: stray cells (about 0.4 %) stay too scattered to form a segment.
         assert!(speckle <= 1, "{speckle} segments on 20 bare floors");
+    }
+
+    fn load_params(sigma: f32) -> SegmentParams {
+        SegmentParams {
+            min_height: 3.0 * sigma,
+            min_block_height: 1.5 * sigma,
+            max_step: 4.0 * sigma,
+            min_cells: 4,
+            layer_depth: 0.03,
+            sigma,
+            max_opening: 0.3,
+            prediction_only: false,
+            tool_digs: None,
+        }
+    }
+
+    /// Raises the cells where `inside(i, j)` to `height` above the floor.
+    fn raise(h: &mut [f32], height: f32, inside: impl Fn(i32, i32) -> bool) {
+        for j in 0..40 {
+            for i in 0..40 {
+                if inside(i, j) {
+                    h[(j * 40 + i) as usize] += height;
+                }
+            }
+        }
+    }
+
+    /// Each object's centroid, in cells.
+    fn centroids(seg: &Segmentation) -> Vec<[f64; 2]> {
+        seg.objects
+            .iter()
+            .map(|o| {
+                let n = o.cells.len() as f64;
+                let (x, y) = o.cells.iter().fold((0.0, 0.0), |(x, y), &c| {
+                    (x + (c % 40) as f64, y + (c / 40) as f64)
+                });
+                [x / n, y / n]
+            })
+            .collect()
+    }
+
+    /// Two loads side by side across a two-cell gap that noise bridges at
+    /// both ends are two objects, each centred on its own load.
+    #[test]
+    fn two_loads_bridged_across_a_narrow_gap_are_two_objects() {
+        let sigma = 0.002;
+        let (hm, mut h) = noisy_floor(sigma, 7);
+        raise(&mut h, 0.05, |i, j| {
+            (8..30).contains(&i) && ((8..16).contains(&j) || (18..26).contains(&j))
+        });
+        // The bridges: one cell each, at both ends of the gap.
+        raise(&mut h, 0.05, |i, j| {
+            (i == 8 || i == 29) && (16..18).contains(&j)
+        });
+        let seg = segment(&hm, &h, &load_params(sigma));
+        assert_eq!(seg.segments.len(), 1, "the bridges join one segment");
+        let mut c = centroids(&seg);
+        assert_eq!(c.len(), 2, "objects at {c:?}");
+        c.sort_by(|a, b| a[1].total_cmp(&b[1]));
+        for (got, want) in c.iter().zip([[18.5, 11.5], [18.5, 21.5]]) {
+            assert!(
+                (got[0] - want[0]).abs() < 0.5 && (got[1] - want[1]).abs() < 0.5,
+                "centroid {got:?}, load at {want:?}"
+            );
+        }
+    }
+
+    /// A ring (a coil's top, eye to sky) cut through by a gap on one diameter
+    /// and bridged at both ends falls into two arcs whose centres lie in the
+    /// bore: it stays one object, with the jaws to centre on the ring as a whole.
+    #[test]
+    fn a_ring_bridged_across_a_cut_stays_one_object() {
+        let sigma = 0.002;
+        let (hm, mut h) = noisy_floor(sigma, 8);
+        let ring = |i: i32, j: i32| {
+            let r2 = (i - 20).pow(2) + (j - 20).pow(2);
+            (64..=225).contains(&r2)
+        };
+        raise(&mut h, 0.05, |i, j| ring(i, j) && !(19..21).contains(&i));
+        raise(&mut h, 0.05, |i, j| {
+            ring(i, j) && (19..21).contains(&i) && (j == 6 || j == 34)
+        });
+        let seg = segment(&hm, &h, &load_params(sigma));
+        assert_eq!(seg.objects.len(), 1, "objects at {:?}", centroids(&seg));
+    }
+
+    /// One long load whose top narrows to half its width (a bundle seen at
+    /// a slant, a slit of shadow part way across) stays one object: the two
+    /// ends meet along too much of their width to be two loads.
+    #[test]
+    fn a_long_load_narrowed_to_half_its_width_stays_one_object() {
+        let sigma = 0.002;
+        let (hm, mut h) = noisy_floor(sigma, 9);
+        raise(&mut h, 0.05, |i, j| {
+            (4..36).contains(&i) && (17..21).contains(&j) && (i != 20 || j < 19)
+        });
+        let seg = segment(&hm, &h, &load_params(sigma));
+        assert_eq!(seg.objects.len(), 1, "objects at {:?}", centroids(&seg));
     }
 }
