@@ -389,6 +389,85 @@ fn single_box_grasped_across_its_minor_axis() {
     assert!(json.get("bite_volume_m3").is_none());
 }
 
+/// Flying pixels as the simulator's sensor makes them: at a depth edge, four
+/// returns in ten mix the two surfaces' depths.
+fn mix_edges(depth: &mut DepthImage, seed: u64) {
+    let mut rng = quaygrasp::rng::Rng::new(seed);
+    let (w, h) = (depth.width as usize, depth.height as usize);
+    let src = depth.data.clone();
+    for v in 1..h - 1 {
+        for u in 1..w - 1 {
+            let z = src[v * w + u];
+            let far = [
+                (v * w + u - 1),
+                (v * w + u + 1),
+                ((v - 1) * w + u),
+                ((v + 1) * w + u),
+            ]
+            .iter()
+            .map(|&k| src[k])
+            .find(|zn| (zn - z).abs() > 0.04 * z);
+            if let Some(zn) = far {
+                if rng.chance(0.4) {
+                    let m = rng.f64() as f32;
+                    depth.data[v * w + u] = z * (1.0 - m) + zn * m;
+                }
+            }
+        }
+    }
+}
+
+/// A drum-sized load seen from 20 m by a sensor with hold noise (σ 5 cm):
+/// the top's estimate is uncertain by centimetres, and the fingertips must
+/// still reach their full depth below the true top (the grasp test's depth
+/// rule, with its 1 cm slack) over a range of noise draws. Where the floor
+/// stops the jaws first (a low load), the tool keeps its clearance above the
+/// floor: the sink below the estimated top never eats it (this half fails
+/// with an unbounded sink). A nadir view's estimate is hardly biased, so the
+/// depth half holds without the sink too; the hold evaluation shows its gain.
+#[test]
+fn fingertips_reach_their_depth_below_a_noisy_top_and_stay_off_the_floor() {
+    let cam = nadir_camera(0.0, 0.0, 20.0, 400.0);
+    let g = hold_gripper();
+    let tall = SynthBox {
+        c: [0.3, -0.2],
+        half: [0.6, 0.45],
+        yaw: 0.2,
+        height: 0.9,
+    };
+    let low = SynthBox {
+        height: 0.3,
+        ..tall
+    };
+    let (mut short, mut into_floor) = (Vec::new(), Vec::new());
+    for seed in 0..8 {
+        for b in [tall, low] {
+            let mut depth = render_boxes(&cam, &[b]);
+            mix_edges(&mut depth, 40 + seed);
+            add_noise(&mut depth.data, 0.05, 40 + seed);
+            let out = plan_simple(&depth, &cam, &g, None, 0.0);
+            let grasp = top_grasp(&out);
+            let tip = grasp.position[2] - grasp.features.grip_depth / 2.0;
+            if b.height > g.finger_depth / 0.6 && b.height - tip < g.finger_depth - 0.01 {
+                short.push((seed, b.height - tip));
+            }
+            // The floor stops the jaws a clearance (5 % of the finger depth)
+            // above it; sinking the tool must not eat that clearance.
+            if tip < 0.4 * 0.05 * g.finger_depth {
+                into_floor.push((seed, tip));
+            }
+        }
+    }
+    assert!(
+        short.is_empty(),
+        "fingertips short of 0.5 m below the top: {short:?}"
+    );
+    assert!(
+        into_floor.is_empty(),
+        "fingertips at the floor: {into_floor:?}"
+    );
+}
+
 /// A nut-sized load on a bench seen by a noisy sensor: only 6σ tall. The jaws
 /// must be allowed down to the table: the highest noisy table cell under
 /// their footprint is noise, not an obstacle (it sits ~3σ up and would leave

@@ -37,6 +37,10 @@ const MAX_TOP_CORRECTION_SIGMAS: f64 = 3.0;
 /// Round loads (a drum on end) measure within noise of equal at every yaw.
 const MAX_FACE_SKEW: f64 = 0.06;
 
+/// How far below the estimated top, in noise sigmas, the jaws are commanded
+/// where free space under them allows: the estimate's upward bias.
+const TOP_SINK_SIGMAS: f64 = 0.5;
+
 /// Steepest top surface still proposed for a pick, radians (30°).
 pub const MAX_TOP_TILT: f64 = std::f64::consts::FRAC_PI_6;
 
@@ -400,6 +404,14 @@ fn evaluate(
         rejected.collision += 1;
         return None;
     }
+    // The top is estimated high where the noise is large: the cells' maxima
+    // and an oblique view's flying pixels lift it (0.88 m steel drums whose
+    // fingertips fell short on hold frames measured 0.94–1.02 m). Where
+    // nothing under the jaws stops them, the tool goes [`TOP_SINK_SIGMAS`]
+    // σ lower, keeping its grip and its clearance over what is below.
+    let free_below = z_top - z_obstacle - p.z_clearance - grip;
+    let sink = free_below.clamp(0.0, TOP_SINK_SIGMAS * p.sigma);
+    let z_top = z_top - sink;
     let z_tip = z_top - grip;
     let reach = match ctx.ws {
         Some(ws) => JawBox::pair(centre, axis, opening / 2.0, jt, jw, z_tip, z_top)
