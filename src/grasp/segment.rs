@@ -174,8 +174,8 @@ fn neighbours(hm: &HeightMap, k: usize) -> impl Iterator<Item = usize> {
 /// which the sensor's noise and the loads' own flanks bridge here and there.
 ///
 /// The layer is eroded by one cell: a cell stays if each of its four edge
-/// neighbours is seen and foreground (in the layer, or in the segment below
-/// it; a noisy cell the layer left out is no edge). Each eroded component
+/// neighbours is seen and foreground (in any segment: a noisy cell the layer
+/// left out is no edge, a gap's floor or an unseen cell is). Each eroded component
 /// of at least `min_cells` that is thick too ([`MIN_CORE_THICKNESS_CELLS`])
 /// is a load's core, and every cell of the layer goes to the core it is
 /// nearest to by a walk inside the layer. [`rejoin_wide_necks`] then undoes
