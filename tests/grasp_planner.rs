@@ -973,6 +973,52 @@ fn close_neighbour_forces_the_other_axis() {
     assert!((g.width - 2.0).abs() < 0.12, "width {}", g.width);
 }
 
+/// Sacks of one lot in a hold: two standing touching merge into one top
+/// layer twice the others' size, and jaws centred on it would close on the
+/// seam. The lone sacks rank first; the merged layer keeps a grasp, ranked
+/// below them. Without a workspace (a bench) the rule does not apply.
+#[test]
+fn a_layer_twice_its_peers_size_ranks_below_them_in_a_hold() {
+    let ws = test_workspace();
+    let cam = nadir_camera(0.0, 0.0, 16.0, 300.0);
+    let sack = |x: f64, y: f64, height: f64| SynthBox {
+        c: [x, y],
+        half: [0.5, 0.3],
+        yaw: 0.0,
+        height,
+    };
+    // The touching pair, a little taller: a cleaner, higher top, which
+    // without the peers' evidence ranks it first.
+    let boxes = [
+        sack(0.0, -0.3, 0.24),
+        sack(0.0, 0.3, 0.24),
+        sack(-3.5, 1.5, 0.2),
+        sack(3.5, -1.5, 0.2),
+    ];
+    let depth = render_boxes(&cam, &boxes);
+    let on_pair = |g: &quaygrasp::grasp::Grasp| g.position[0].abs() < 1.0;
+    let out = plan_simple(&depth, &cam, &hold_gripper(), Some(&ws), 0.0);
+    let top = top_grasp(&out);
+    assert!(!on_pair(top), "top grasp on the merged pair: {top:?}");
+    assert!((top.position[0].abs() - 3.5).abs() < 0.1, "{top:?}");
+    let pair = out
+        .grasps
+        .iter()
+        .find(|g| on_pair(g))
+        .expect("the pair's grasp");
+    let ratio = pair.features.peer_area_ratio;
+    assert!((1.8..2.3).contains(&ratio), "peer area ratio {ratio}");
+    // A lone sack's peers are the other lone sack and the pair: median 1.5.
+    let lone = top.features.peer_area_ratio;
+    assert!((0.6..0.75).contains(&lone), "lone sack's ratio {lone}");
+
+    let bench = plan_simple(&depth, &cam, &hold_gripper(), None, 0.0);
+    assert!(bench
+        .grasps
+        .iter()
+        .all(|g| g.features.peer_area_ratio == 0.0));
+}
+
 #[test]
 fn box_by_the_coaming_is_not_grasped_through_it() {
     // A box 0.2 m inside the hatch edge at x = 7: minor-axis jaws along x

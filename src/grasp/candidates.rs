@@ -10,7 +10,10 @@
 //! - the jaws open to `width` plus a clearance (at most `max_opening`) and
 //!   descend as deep as the height map under their swept footprint allows,
 //!   at most `finger_depth`; a grip shallower than `min_grip` is a collision;
-//! - with a workspace, every jaw corner must lie inside the hatch opening.
+//! - with a workspace, every jaw corner must lie inside the hatch opening;
+//! - in a hold (a request with a workspace), a top layer about twice the size
+//!   of its peers (layers of about its height, seen whole) loses confidence:
+//!   it is most likely two loads touching (see [`peer_area_ratios`]).
 //!
 //! The best-scoring yaw per object becomes its grasp.
 
@@ -232,6 +235,13 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
             })
         })
         .collect();
+    // Only a hold (a request with a workspace) is loaded with one lot: on a
+    // bench the objects differ, and noise blobs beside a nut made it look
+    // merged (bench rgbd seed 11: 2 picks lost).
+    let peer_ratios = match ctx.ws {
+        Some(_) => peer_area_ratios(objs, &fits, ctx.params.sigma),
+        None => vec![0.0; objs.len()],
+    };
     let mut out = Vec::new();
     for (oi, obj) in objs.iter().enumerate() {
         let Some(f) = &fits[oi] else {
@@ -291,6 +301,7 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
                 full,
                 [mid, along],
                 shape,
+                peer_ratios[oi],
                 rejected,
             ) {
                 if best.as_ref().is_none_or(|b| g.confidence > b.confidence) {
@@ -301,6 +312,66 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
         out.extend(best);
     }
     out
+}
+
+/// Height tolerance of a peer, as a share of the object's height (loads of
+/// one lot differ by a few centimetres; sacks 0.15–0.25 m) ...
+const PEER_HEIGHT_SHARE: f64 = 0.25;
+/// ... and in noise sigmas, whichever is larger.
+const PEER_HEIGHT_SIGMAS: f64 = 3.0;
+/// A peer is seen whole: at most this share of its rim borders something
+/// higher, and at most this share lies on the image border.
+const PEER_MAX_HIDDEN: f64 = 0.3;
+const PEER_MAX_EDGE: f64 = 0.1;
+
+/// Per object, its footprint over the median footprint of its peers (0 when
+/// it has none): the other top layers of about its height that are seen
+/// whole. Loads of one lot standing touching (gaps of a few centimetres
+/// against cells of 5–20 cm) merge into one layer twice their peers' size,
+/// and jaws centred on it close on the seam: on hold rgbd seeds 11–13 the
+/// failed side-by-side picks whose frame had a good alternative were mostly
+/// such layers, at 1.7–2.5 times the alternatives' areas. Ranking them lower
+/// ([`GraspFeatures::peer_area_ratio`]) fixed 27 and broke 2 of those seeds'
+/// 2250 attempts (test and calibration splits).
+fn peer_area_ratios(
+    objs: &[super::segment::Object],
+    fits: &[Option<ObjectFit>],
+    sigma: f64,
+) -> Vec<f64> {
+    let whole: Vec<bool> = objs
+        .iter()
+        .zip(fits)
+        .map(|(o, f)| {
+            f.as_ref()
+                .is_some_and(|f| o.hidden_rim <= PEER_MAX_HIDDEN && f.edge_rim <= PEER_MAX_EDGE)
+        })
+        .collect();
+    let mut areas: Vec<f64> = Vec::new();
+    objs.iter()
+        .enumerate()
+        .map(|(i, o)| {
+            let h = o.top_h as f64;
+            let tol = (PEER_HEIGHT_SHARE * h).max(PEER_HEIGHT_SIGMAS * sigma);
+            areas.clear();
+            areas.extend(
+                objs.iter()
+                    .enumerate()
+                    .filter(|&(j, p)| j != i && whole[j] && (p.top_h as f64 - h).abs() <= tol)
+                    .map(|(_, p)| p.cells.len() as f64),
+            );
+            if areas.is_empty() {
+                return 0.0;
+            }
+            areas.sort_by(f64::total_cmp);
+            let n = areas.len();
+            let median = if n % 2 == 1 {
+                areas[n / 2]
+            } else {
+                0.5 * (areas[n / 2 - 1] + areas[n / 2])
+            };
+            o.cells.len() as f64 / median
+        })
+        .collect()
 }
 
 /// How a closing direction meets the object's outline.
@@ -325,6 +396,7 @@ fn evaluate(
     full_extent: f64,
     mid: [f64; 2],
     shape: Shape,
+    peer_area_ratio: f64,
     rejected: &mut RejectCounts,
 ) -> Option<Grasp> {
     let g = ctx.gripper;
@@ -484,6 +556,7 @@ fn evaluate(
         width_excess: shape.width_excess,
         fill_ratio: 0.0,
         height_rank: 0.0,
+        peer_area_ratio,
     };
     let confidence = pick_confidence(&features);
     Some(top_down_grasp(

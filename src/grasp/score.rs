@@ -54,7 +54,19 @@ pub struct GraspFeatures {
     pub fill_ratio: f64,
     /// Dig: height of the bite surface within the reachable material, 0 = lowest, 1 = highest.
     pub height_rank: f64,
+    /// Pick: the object's footprint over the median footprint of its peers
+    /// (other fully seen top layers of about its height; 0 without peers).
+    /// A hold is loaded with one lot, so a top layer twice its peers' size
+    /// is most likely two loads touching, merged (see `candidates`).
+    #[serde(default)]
+    pub peer_area_ratio: f64,
 }
+
+/// Footprint ratios to the peers' (see [`GraspFeatures::peer_area_ratio`])
+/// over which the pick loses up to [`MERGED_PENALTY`] of its confidence.
+const MERGED_RATIO: (f64, f64) = (1.4, 2.0);
+/// Largest share of a pick's confidence lost to looking like two loads.
+const MERGED_PENALTY: f64 = 0.45;
 
 /// Confidence of a top-down pick, in [0, 1].
 pub fn pick_confidence(f: &GraspFeatures) -> f64 {
@@ -84,6 +96,10 @@ pub fn pick_confidence(f: &GraspFeatures) -> f64 {
     let edge = (1.0 - 2.0 * f.edge_rim).clamp(0.3, 1.0);
     let tilt = (1.0 - f.tilt / 0.6).clamp(0.3, 1.0);
     let points = 1.0 - (-(f.points as f64) / 25.0).exp();
+    let merged = 1.0
+        - MERGED_PENALTY
+            * ((f.peer_area_ratio - MERGED_RATIO.0) / (MERGED_RATIO.1 - MERGED_RATIO.0))
+                .clamp(0.0, 1.0);
     let c = 0.97
         * fit
         * valid
@@ -98,7 +114,8 @@ pub fn pick_confidence(f: &GraspFeatures) -> f64 {
         * hidden
         * edge
         * tilt
-        * points;
+        * points
+        * merged;
     c.clamp(0.0, 1.0)
 }
 
@@ -154,6 +171,25 @@ mod tests {
         // On a load 0.4 m tall, 0.24 m (60 % of it) is a full grip.
         let low = pick_confidence(&pick(0.24, 0.4));
         assert!((low - full).abs() < 1e-9, "{low} vs {full}");
+    }
+
+    #[test]
+    fn a_layer_twice_its_peers_size_loses_confidence_and_peers_alike_do_not() {
+        let base = pick_confidence(&pick(0.5, 1.0));
+        let with_ratio = |r: f64| {
+            pick_confidence(&GraspFeatures {
+                peer_area_ratio: r,
+                ..pick(0.5, 1.0)
+            })
+        };
+        // No peers (0), a peer's size, and a larger one within the lot's spread.
+        for r in [0.0, 0.5, 1.0, 1.4] {
+            assert!((with_ratio(r) - base).abs() < 1e-12, "ratio {r}");
+        }
+        assert!(with_ratio(1.7) < base && with_ratio(1.7) > with_ratio(2.0));
+        let merged = with_ratio(2.0);
+        assert!((merged - (1.0 - MERGED_PENALTY) * base).abs() < 1e-12);
+        assert_eq!(with_ratio(3.0), merged);
     }
 
     /// A bite with 1 m fingers into material 2 m deep, measured throughout.
