@@ -389,6 +389,41 @@ fn single_box_grasped_across_its_minor_axis() {
     assert!(json.get("bite_volume_m3").is_none());
 }
 
+/// A sack (0.97 × 0.62 × 0.23 m) seen from 20 m through a hold sensor's noise
+/// (σ 6 cm; cells of 10–20 cm): lower than the height layers' step, its layer
+/// reaches down to the floor, whose noisy cells around it then widen every
+/// extent alike and hide its faces. Only points above mid-height outline it,
+/// and the jaws close within the judge's 15° of a face at every yaw.
+#[test]
+fn a_low_load_under_heavy_noise_is_gripped_across_its_faces() {
+    let cam = nadir_camera(0.0, 0.0, 20.0, 250.0);
+    let mut worst: f64 = 0.0;
+    for (k, yaw) in [0.2f64, 0.4, 0.7, 1.1, 1.4, 2.0, 2.6]
+        .into_iter()
+        .enumerate()
+    {
+        for seed in 0..3u64 {
+            let sack = SynthBox {
+                c: [1.0, -0.5],
+                half: [0.485, 0.31],
+                yaw,
+                height: 0.23,
+            };
+            let mut depth = render_boxes(&cam, &[sack]);
+            add_noise(&mut depth.data, 0.06, 100 * k as u64 + seed);
+            let out = plan_simple(&depth, &cam, &hold_gripper(), None, 0.0);
+            let g = top_grasp(&out);
+            let closing = g.closing_axis[1].atan2(g.closing_axis[0]);
+            // Off the nearest face normal (faces every 90°).
+            let off = (closing - yaw).to_degrees().rem_euclid(90.0);
+            let off = off.min(90.0 - off);
+            eprintln!("yaw {yaw} seed {seed}: {off:.1}° off a face");
+            worst = worst.max(off);
+        }
+    }
+    assert!(worst <= 15.0, "worst {worst:.1}° off a face");
+}
+
 /// Flying pixels as the simulator's sensor makes them: at a depth edge, four
 /// returns in ten mix the two surfaces' depths.
 fn mix_edges(depth: &mut DepthImage, seed: u64) {

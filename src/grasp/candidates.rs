@@ -44,6 +44,14 @@ const MAX_FACE_SKEW: f64 = 0.06;
 /// where free space under them allows: the estimate's upward bias.
 const TOP_SINK_SIGMAS: f64 = 0.5;
 
+/// Share of a load's height above which its layer's points outline it (the
+/// extents per yaw). A load lower than the height layers' step (4σ or a cell at least; a sack
+/// 0.15–0.25 m tall under σ 3–7 cm) has a layer down to the floor, whose
+/// noisy cells around it widen every extent alike and hide its faces: hold
+/// rgbd seeds 11–13, both splits, fixed 23 attempts and broke 6 (0.35: 21
+/// and 5; 0.65: 23 and 14).
+const MIDHEIGHT: f64 = 0.5;
+
 /// Steepest top surface still proposed for a pick, radians (30°).
 pub const MAX_TOP_TILT: f64 = std::f64::consts::FRAC_PI_6;
 
@@ -202,14 +210,17 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
         } else {
             0.0
         };
+        let on_top = hp >= MIDHEIGHT * objs[o].top_h as f64;
         for (k, d) in dirs[o].iter().enumerate() {
             let s = dx * d[0] + dy * d[1];
             let t = -dx * d[1] + dy * d[0];
-            let e = &mut ext[o * YAW_SAMPLES + k];
-            e[0] = e[0].min(s);
-            e[1] = e[1].max(s);
-            e[2] = e[2].min(t);
-            e[3] = e[3].max(t);
+            if on_top {
+                let e = &mut ext[o * YAW_SAMPLES + k];
+                e[0] = e[0].min(s);
+                e[1] = e[1].max(s);
+                e[2] = e[2].min(t);
+                e[3] = e[3].max(t);
+            }
             let m = &mut weighted[o * YAW_SAMPLES + k];
             m[0] += w * s;
             m[1] += w;
