@@ -13,7 +13,7 @@
 //! - with a workspace, every jaw corner must lie inside the hatch opening;
 //! - in a hold (a request with a workspace), a top layer about twice the size
 //!   of its peers (layers of about its height, seen whole) loses confidence:
-//!   it is most likely two loads touching (see [`peer_area_ratios`]).
+//!   it is most likely two loads touching (see `peer_area_ratios`).
 //!
 //! The best-scoring yaw per object becomes its grasp.
 
