@@ -1054,6 +1054,53 @@ fn a_layer_twice_its_peers_size_ranks_below_them_in_a_hold() {
         .all(|g| g.features.peer_area_ratio == 0.0));
 }
 
+/// Sacks stacked flush look like one load as tall as the stack. Jaws driven
+/// the full finger depth would reach past the top sack into the one below;
+/// with measured depth they grip 60 % of the height (plus the top's noise),
+/// which holds a load that is one piece and stays clear of most of the next
+/// sack down. A load taller than the fingers still gets their full depth, and
+/// a prediction's heights (about half the truth) do not bound the grip.
+#[test]
+fn jaws_grip_a_low_stack_only_as_deep_as_its_height_calls_for() {
+    let ws = test_workspace();
+    let cam = nadir_camera(0.0, 0.0, 16.0, 300.0);
+    let stack = |height: f64| SynthBox {
+        c: [0.5, 0.5],
+        half: [0.5, 0.3],
+        yaw: 0.0,
+        height,
+    };
+    let g = hold_gripper();
+    let grip_of = |height: f64, prediction_only: bool| {
+        let depth = render_boxes(&cam, &[stack(height)]);
+        let out = plan(&PlanRequest {
+            depth: &depth,
+            camera: &cam,
+            gripper: &g,
+            workspace: Some(&ws),
+            floor_z: 0.0,
+            max_grasps: 5,
+            sensor_valid: None,
+            prediction_only,
+        });
+        top_grasp(&out).features.grip_depth
+    };
+    // Three 0.2 m sacks: 0.6 m, fingers 0.5 m deep.
+    let low = grip_of(0.6, false);
+    assert!(
+        (0.36..0.42).contains(&low),
+        "grip {low} on a 0.6 m stack (fingers {})",
+        g.finger_depth
+    );
+    let tall = grip_of(1.2, false);
+    assert!((tall - g.finger_depth).abs() < 1e-9, "grip {tall}");
+    let predicted = grip_of(0.6, true);
+    assert!(
+        predicted > g.finger_depth - 0.05,
+        "grip {predicted} on a predicted stack"
+    );
+}
+
 #[test]
 fn box_by_the_coaming_is_not_grasped_through_it() {
     // A box 0.2 m inside the hatch edge at x = 7: minor-axis jaws along x

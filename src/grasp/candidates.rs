@@ -9,7 +9,9 @@
 //!   the gripper's maximum opening;
 //! - the jaws open to `width` plus a clearance (at most `max_opening`) and
 //!   descend as deep as the height map under their swept footprint allows,
-//!   at most `finger_depth`; a grip shallower than `min_grip` is a collision;
+//!   at most `finger_depth`, and with measured depth no deeper than the
+//!   load's height calls for (`grip_for_height`); a grip shallower than
+//!   `min_grip` is a collision;
 //! - with a workspace, every jaw corner must lie inside the hatch opening;
 //! - in a hold (a request with a workspace), a top layer about twice the size
 //!   of its peers (layers of about its height, seen whole) loses confidence:
@@ -51,6 +53,25 @@ const TOP_SINK_SIGMAS: f64 = 0.5;
 /// rgbd seeds 11–13, both splits, fixed 23 attempts and broke 6 (0.35: 21
 /// and 5; 0.65: 23 and 14).
 const MIDHEIGHT: f64 = 0.5;
+
+/// Share of a load's height the jaws overlap: tongs and two-jaw grabs clamp a
+/// load's upper part, and jaws driven the full finger depth down a load shorter
+/// than that reach past it. A top layer can stand flush on another of the lot
+/// (stacked sacks 0.15–0.25 m tall show no seam under σ of several cm), whose
+/// placing jitter of a centimetre or two then puts it in the jaws' path.
+const GRIP_HEIGHT_SHARE: f64 = 0.6;
+
+/// Added to the grip a load's height calls for, beyond one σ of the top's
+/// noise, m. Hold rgbd seeds 11–13, both splits, against jaws always the full
+/// finger depth: 5 fixed and 1 broken (all stacked sacks fixed); 1σ alone 6
+/// and 3, 1σ + a tenth of the finger depth 2 and 0, 0.5σ 7 and 5.
+const GRIP_HEIGHT_MARGIN: f64 = 0.02;
+
+/// The deepest grip a load `height` above the floor calls for, m, with the
+/// height measured under noise `sigma`.
+fn grip_for_height(height: f64, sigma: f64) -> f64 {
+    GRIP_HEIGHT_SHARE * height + sigma + GRIP_HEIGHT_MARGIN
+}
 
 /// Steepest top surface still proposed for a pick, radians (30°).
 pub const MAX_TOP_TILT: f64 = std::f64::consts::FRAC_PI_6;
@@ -482,7 +503,11 @@ fn evaluate(
     } else {
         f64::MIN
     };
-    let grip = (z_top - z_obstacle - p.z_clearance).min(fd);
+    let mut grip = (z_top - z_obstacle - p.z_clearance).min(fd);
+    if p.measured_heights && grip >= p.min_grip {
+        let height = z_top - ctx.floor.z_at(centre[0], centre[1]);
+        grip = grip.min(grip_for_height(height, p.sigma).max(p.min_grip));
+    }
     if grip < p.min_grip {
         rejected.collision += 1;
         return None;

@@ -413,6 +413,11 @@ pub(crate) struct Params {
     pub min_grip: f64,
     /// Tolerance below a layer's cut for its points (noise).
     pub point_tol: f64,
+    /// Heights come from measured depth (sensor or fused). Only then does a
+    /// load's height bound the grip: a prediction's loads stand about half
+    /// their true height (src/depth/refine.rs), and jaws that stopped there
+    /// fell short (hold rgb seed 11, both splits: 23 of 750 lost).
+    pub measured_heights: bool,
 }
 
 /// Shared inputs of the candidate generators.
@@ -654,6 +659,7 @@ pub fn plan(req: &PlanRequest) -> PlanOutput {
         z_clearance: 0.05 * fd,
         min_grip: 0.15 * fd,
         point_tol: 2.0 * sigma + 1e-4,
+        measured_heights: !req.prediction_only,
     };
     let d = &mut out.diagnostics;
     d.cell_size = cell;
