@@ -470,7 +470,8 @@ fn evaluate(
     // The height map's top is an upper quantile of per-cell maxima, so sensor
     // noise lifts it; the top layer's least-squares plane is unbiased. Closing
     // height from the plane keeps the fingers' full depth on the load.
-    let z_top_map = ctx.floor.z_at(centre[0], centre[1]) + top_h as f64;
+    let floor_here = ctx.floor.z_at(centre[0], centre[1]);
+    let z_top_map = floor_here + top_h as f64;
     let z_top = f
         .plane
         .z_at(centre[0], centre[1])
@@ -505,8 +506,7 @@ fn evaluate(
     };
     let mut grip = (z_top - z_obstacle - p.z_clearance).min(fd);
     if p.measured_heights && grip >= p.min_grip {
-        let height = z_top - ctx.floor.z_at(centre[0], centre[1]);
-        grip = grip.min(grip_for_height(height, p.sigma).max(p.min_grip));
+        grip = grip.min(grip_for_height(z_top - floor_here, p.sigma).max(p.min_grip));
     }
     if grip < p.min_grip {
         rejected.collision += 1;
