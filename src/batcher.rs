@@ -12,8 +12,12 @@
 //! into the batch, not copied, and each request turns its own slice of the shared
 //! output into metric depth on its own task (a blocking one when the frame must be
 //! resampled), so post-processing overlaps the next model execution.
+//!
+//! A reload stages new backends, already loaded and warmed; each model thread
+//! swaps its own in before its next batch, so a batch always runs whole on one
+//! model and every reply names the model that produced its depth.
 
-use crate::depth::{self, DepthBackend, DepthError, DepthMap, FrameMeta, ModelInput};
+use crate::depth::{self, DepthBackend, DepthError, DepthMap, FrameMeta, ModelInfo, ModelInput};
 use crate::error::ServiceError;
 use crate::telemetry;
 use ndarray::{Array4, Axis, Slice};
@@ -71,6 +75,8 @@ pub struct Inferred {
     pub infer_time: Duration,
     /// Frames in that execution.
     pub batch_size: usize,
+    /// The model that ran it (a reload may have swapped models since).
+    pub model: Arc<ModelInfo>,
 }
 
 /// One frame's share of a model execution, before post-processing.
@@ -87,6 +93,8 @@ struct Executed {
     infer_time: Duration,
     /// Frames in that execution.
     batch_size: usize,
+    /// The model that ran it.
+    model: Arc<ModelInfo>,
 }
 
 impl Executed {
@@ -112,6 +120,7 @@ impl Executed {
             queue_time: self.queue_time,
             infer_time: self.infer_time,
             batch_size: self.batch_size,
+            model: self.model,
         })
     }
 
@@ -140,6 +149,9 @@ struct Shared {
     /// Model executions and frames inferred, for the batching ratio.
     executions: AtomicU64,
     inferred: AtomicU64,
+    /// Backends a reload staged, one slot per model thread; each thread takes
+    /// its own before its next batch.
+    staged: Mutex<Vec<Option<Box<dyn DepthBackend>>>>,
 }
 
 /// Handle to the batcher; cheap to clone.
@@ -160,13 +172,14 @@ impl Batcher {
             healthy: AtomicBool::new(true),
             executions: AtomicU64::new(0),
             inferred: AtomicU64::new(0),
+            staged: Mutex::new((0..backends.len()).map(|_| None).collect()),
         });
         let (tx, rx) = mpsc::unbounded_channel();
         // Capacity one: a single batch waits, already formed, while the model runs.
         let (work_tx, work_rx) = mpsc::channel::<Vec<Job>>(1);
         let work_rx = Arc::new(Mutex::new(work_rx));
         let runtime = tokio::runtime::Handle::current();
-        for (i, mut backend) in backends.into_iter().enumerate() {
+        for (i, backend) in backends.into_iter().enumerate() {
             let work_rx = Arc::clone(&work_rx);
             let shared = Arc::clone(&shared);
             let runtime = runtime.clone();
@@ -175,7 +188,7 @@ impl Batcher {
                 .spawn(move || {
                     // The runtime's clock, so deadlines read the same time as the queue task.
                     let _clock = runtime.enter();
-                    model_thread(backend.as_mut(), &work_rx, &shared)
+                    model_thread(i, backend, &work_rx, &shared)
                 })
                 .expect("spawn model thread");
         }
@@ -185,6 +198,33 @@ impl Batcher {
 
     pub fn config(&self) -> BatchConfig {
         self.config
+    }
+
+    /// Model threads, one per backend.
+    pub fn instances(&self) -> usize {
+        self.shared.staged.lock().map(|s| s.len()).unwrap_or(0)
+    }
+
+    /// Stages one replacement backend per model thread. Each thread swaps its
+    /// own in before its next batch (a batch already running finishes on the
+    /// old model); a second reload before then replaces the staged one.
+    pub fn stage_backends(&self, backends: Vec<Box<dyn DepthBackend>>) -> Result<(), String> {
+        let mut staged = self
+            .shared
+            .staged
+            .lock()
+            .map_err(|_| "a model thread panicked".to_string())?;
+        if backends.len() != staged.len() {
+            return Err(format!(
+                "{} backends for {} model threads",
+                backends.len(),
+                staged.len()
+            ));
+        }
+        for (slot, b) in staged.iter_mut().zip(backends) {
+            *slot = Some(b);
+        }
+        Ok(())
     }
 
     /// Requests waiting or about to run.
@@ -365,16 +405,29 @@ fn stack(jobs: &mut [Job]) -> Result<ModelInput, ServiceError> {
 }
 
 fn model_thread(
-    backend: &mut dyn DepthBackend,
+    index: usize,
+    mut backend: Box<dyn DepthBackend>,
     work_rx: &Mutex<mpsc::Receiver<Vec<Job>>>,
     shared: &Shared,
 ) {
+    let mut model = Arc::new(backend.info().clone());
     loop {
         let next = {
             let Ok(mut rx) = work_rx.lock() else { return };
             rx.blocking_recv()
         };
         let Some(mut batch) = next else { return };
+        let swapped = shared
+            .staged
+            .lock()
+            .ok()
+            .and_then(|mut staged| staged.get_mut(index).and_then(Option::take));
+        if let Some(new) = swapped {
+            // The old session is dropped here, on its own thread, between batches.
+            backend = new;
+            model = Arc::new(backend.info().clone());
+            tracing::info!(thread = index, model = %model.summary(), "model swapped in");
+        }
         // The batch may have waited in the hand-off slot: check once more.
         drop_dead(&mut batch, shared);
         if batch.is_empty() {
@@ -418,6 +471,7 @@ fn model_thread(
                         queue_time,
                         infer_time,
                         batch_size: n,
+                        model: Arc::clone(&model),
                     }));
                 }
             }

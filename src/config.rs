@@ -246,4 +246,29 @@ mod tests {
         .unwrap_err();
         assert!(err.to_string().contains("max_bach_size"), "{err}");
     }
+
+    /// The Kubernetes ConfigMap's file resolves: a misspelt key would fail the
+    /// pod at start, after the rollout began.
+    #[test]
+    fn the_kubernetes_config_map_resolves() {
+        let manifest = include_str!("../deploy/kubernetes/quaygrasp.yaml");
+        let toml: String = manifest
+            .lines()
+            .skip_while(|l| !l.trim_start().starts_with("quaygrasp.toml: |"))
+            .skip(1)
+            .take_while(|l| l.starts_with("    "))
+            .map(|l| format!("{}\n", l.trim_start()))
+            .collect();
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("quaygrasp.toml");
+        std::fs::write(&path, &toml).unwrap();
+        let c = ServeConfig::resolve(&ServeArgs {
+            config: Some(path),
+            ..Default::default()
+        })
+        .unwrap();
+        assert_eq!(c.grpc_addr.port(), 50051);
+        assert!(c.calibration.is_absolute(), "{}", c.calibration.display());
+        assert!(c.model.is_absolute(), "{}", c.model.display());
+    }
 }

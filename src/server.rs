@@ -1,7 +1,9 @@
 //! Runs HTTP and gRPC in one process over one [`Engine`]: binds both
 //! listeners, warms the model before reporting ready, and drains on SIGTERM
 //! (readiness and gRPC health flip to not-serving, in-flight requests finish,
-//! the wait is bounded).
+//! the wait is bounded). On SIGHUP the model and its calibration are reloaded
+//! from the same paths while the running model keeps serving (see
+//! [`Server::reload_with`]).
 
 use crate::api::{grpc::GrpcApi, http, pb};
 use crate::batcher::{BatchConfig, Batcher};
@@ -26,6 +28,8 @@ pub struct Server {
     tasks: Vec<JoinHandle<()>>,
     drain_timeout: Duration,
     health: tonic_health::server::HealthReporter,
+    /// Re-read with the model on reload: a calibration is fitted for one model.
+    calibration_path: std::path::PathBuf,
 }
 
 type PlannerServer = pb::grasp_planner_server::GraspPlannerServer<GrpcApi>;
@@ -170,10 +174,41 @@ pub async fn start(
         tasks: vec![http_task, grpc_task, health_task],
         drain_timeout: Duration::from_secs(config.drain_timeout_s),
         health,
+        calibration_path: config.calibration.clone(),
     })
 }
 
 impl Server {
+    /// Loads new backends with `load` (off the async threads; it should warm
+    /// them, as `cli::serve::load_backends` does) and the calibration file,
+    /// then swaps both in. The running model serves throughout and stays in
+    /// force if anything fails: a missing or broken file, a model of another
+    /// input size. Readiness never drops.
+    pub async fn reload_with<F>(&self, load: F) -> anyhow::Result<Arc<ModelInfo>>
+    where
+        F: FnOnce() -> anyhow::Result<Vec<Box<dyn DepthBackend>>> + Send + 'static,
+    {
+        let path = self.calibration_path.clone();
+        let result = async {
+            let (backends, calibration) = tokio::task::spawn_blocking(move || {
+                anyhow::Ok((load()?, load_calibration(&path)?.map(Arc::new)))
+            })
+            .await??;
+            self.engine
+                .reload(backends, calibration)
+                .map_err(anyhow::Error::msg)
+        }
+        .await;
+        telemetry::model_reload(result.is_ok());
+        match &result {
+            Ok(m) => tracing::info!(model = %m.summary(), "model reloaded"),
+            Err(e) => {
+                tracing::error!(error = %format!("{e:#}"), "model reload failed; the running model stays")
+            }
+        }
+        result
+    }
+
     /// Drains: not ready, no new plans, in-flight ones finish, bounded by the drain timeout.
     pub async fn shutdown(self) {
         tracing::info!(in_flight = self.engine.in_flight(), "draining");
@@ -198,6 +233,28 @@ impl Server {
             Ok(()) => tracing::info!("drained"),
             Err(_) => tracing::warn!(left = self.engine.in_flight(), "drain timed out; closing"),
         }
+    }
+}
+
+/// Yields once per SIGHUP (never on platforms without it).
+pub struct ReloadSignal {
+    #[cfg(unix)]
+    hangup: tokio::signal::unix::Signal,
+}
+
+impl ReloadSignal {
+    pub fn new() -> std::io::Result<Self> {
+        Ok(Self {
+            #[cfg(unix)]
+            hangup: tokio::signal::unix::signal(tokio::signal::unix::SignalKind::hangup())?,
+        })
+    }
+
+    pub async fn recv(&mut self) {
+        #[cfg(unix)]
+        self.hangup.recv().await;
+        #[cfg(not(unix))]
+        std::future::pending::<()>().await;
     }
 }
 

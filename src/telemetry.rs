@@ -17,6 +17,7 @@ pub const GRASP_CONFIDENCE: &str = "quaygrasp_grasp_confidence";
 pub const REJECTED: &str = "quaygrasp_rejected_total";
 pub const READY: &str = "quaygrasp_ready";
 pub const PRIOR_CACHE: &str = "quaygrasp_prior_cache_total";
+pub const MODEL_RELOADS: &str = "quaygrasp_model_reloads_total";
 
 static PROMETHEUS: OnceLock<PrometheusHandle> = OnceLock::new();
 
@@ -86,6 +87,10 @@ fn describe() {
         PRIOR_CACHE,
         "Structure-prior lookups, by result (hit: reused; miss: ray-cast for this frame)."
     );
+    metrics::describe_counter!(
+        MODEL_RELOADS,
+        "Model reloads (SIGHUP), by result (ok: swapped in; error: the running model kept)."
+    );
 }
 
 pub fn queue_depth(n: usize) {
@@ -127,6 +132,10 @@ pub fn grasps(confidences: impl Iterator<Item = f64>) {
         n += 1;
     }
     metrics::counter!(GRASPS_RETURNED).increment(n);
+}
+
+pub fn model_reload(ok: bool) {
+    metrics::counter!(MODEL_RELOADS, "result" => if ok { "ok" } else { "error" }).increment(1);
 }
 
 pub fn ready(is_ready: bool) {

@@ -1,5 +1,6 @@
 //! The service end to end on 127.0.0.1:0: gRPC unary and stream, HTTP JSON and
-//! multipart, batching, overload, deadlines, cancellation, drain and bad input.
+//! multipart, batching, overload, deadlines, cancellation, drain, model reload
+//! and bad input.
 
 mod common;
 
@@ -648,5 +649,109 @@ async fn bad_inputs_get_invalid_argument_naming_the_field() {
         200
     );
     assert!(client.plan(pb_request(&frame, "ok", true)).await.is_ok());
+    server.shutdown().await;
+}
+
+/// The stand-in plane backend under another name and input size.
+fn renamed_plane_backend(
+    version: &str,
+    input_size: (u32, u32),
+) -> Box<dyn quaygrasp::depth::DepthBackend> {
+    let mut info = plane_info();
+    info.version = version.into();
+    info.input_size = input_size;
+    Box::new(PlaneBackend {
+        info,
+        work: Duration::from_millis(20),
+        executions: Default::default(),
+    })
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn reload_swaps_the_model_under_load_and_a_failed_one_keeps_the_running_model() {
+    let (server, _) = plane_server(test_config(), Duration::from_millis(20)).await;
+    let frame = sim_frame(Scenario::Hold, 510, 0);
+    // RGB only, so every plan runs the model and names it.
+    let body = serde_json::to_vec(&json_request(&frame, "reload", false)).unwrap();
+    let plan = |addr| {
+        let body = body.clone();
+        tokio::spawn(async move {
+            let (status, _, reply) =
+                http(addr, "POST", "/v1/plan", "application/json", &body).await;
+            assert_eq!(status, 200, "{}", String::from_utf8_lossy(&reply));
+            let v: serde_json::Value = serde_json::from_slice(&reply).unwrap();
+            v["model"]["version"].as_str().unwrap().to_string()
+        })
+    };
+    // Requests in flight while the new model is loaded and swapped in.
+    let during: Vec<_> = (0..8).map(|_| plan(server.http_addr)).collect();
+    let swapped = server
+        .reload_with(|| Ok(vec![renamed_plane_backend("reloaded", (320, 240))]))
+        .await
+        .unwrap();
+    assert_eq!(swapped.version, "reloaded");
+    let after: Vec<_> = (0..8).map(|_| plan(server.http_addr)).collect();
+    for t in during {
+        let v = t.await.unwrap();
+        assert!(v == "test" || v == "reloaded", "{v}");
+    }
+    for t in after {
+        assert_eq!(t.await.unwrap(), "reloaded");
+    }
+    let model = |addr| async move {
+        let (status, _, body) = http(addr, "GET", "/v1/model", "", b"").await;
+        assert_eq!(status, 200);
+        serde_json::from_slice::<serde_json::Value>(&body).unwrap()["version"]
+            .as_str()
+            .unwrap()
+            .to_string()
+    };
+    assert_eq!(model(server.http_addr).await, "reloaded");
+
+    // Failed reloads: the running model stays in force and the service ready.
+    let missing = server
+        .reload_with(|| anyhow::bail!("cannot load the model /models/next.onnx"))
+        .await
+        .unwrap_err();
+    assert!(format!("{missing:#}").contains("next.onnx"), "{missing:#}");
+    let resized = server
+        .reload_with(|| Ok(vec![renamed_plane_backend("vga", (640, 480))]))
+        .await
+        .unwrap_err();
+    assert!(resized.to_string().contains("640x480"), "{resized}");
+    let too_many = server
+        .reload_with(|| {
+            Ok(vec![
+                renamed_plane_backend("two", (320, 240)),
+                renamed_plane_backend("two", (320, 240)),
+            ])
+        })
+        .await
+        .unwrap_err();
+    assert!(
+        too_many
+            .to_string()
+            .contains("2 backends for 1 model threads"),
+        "{too_many}"
+    );
+    assert_eq!(model(server.http_addr).await, "reloaded");
+    assert_eq!(plan(server.http_addr).await.unwrap(), "reloaded");
+    assert_eq!(
+        http(server.http_addr, "GET", "/health/ready", "", b"")
+            .await
+            .0,
+        200
+    );
+
+    let (_, _, metrics) = http(server.http_addr, "GET", "/metrics", "", b"").await;
+    let metrics = String::from_utf8(metrics).unwrap();
+    for result in ["ok", "error"] {
+        assert!(
+            metrics.lines().any(|l| l.starts_with(&format!(
+                "quaygrasp_model_reloads_total{{result=\"{result}\"}}"
+            ))),
+            "no reload counter for {result}"
+        );
+    }
     server.shutdown().await;
 }

@@ -1,6 +1,10 @@
 # quaygrasp on Kubernetes: one pod per crane group, HTTP :8080 and gRPC :50051.
 # The image is built from this repository (scripts/serve.sh shows the run-time
 # needs: the binary, model/quaydepth.onnx and libonnxruntime.so via ORT_DYLIB_PATH).
+# A new model without a restart: mount the model directory from a volume, rename
+# the new quaydepth.onnx and calibration.json over the old ones, then
+# send the server SIGHUP, e.g. `kubectl exec POD -- kill -HUP 1` in an image with
+# a shell, the binary being PID 1.
 apiVersion: v1
 kind: ConfigMap
 metadata:
@@ -11,6 +15,9 @@ data:
     http_addr = "0.0.0.0:8080"
     grpc_addr = "0.0.0.0:50051"
     model = "/opt/quaygrasp/model/quaydepth.onnx"
+    # Absolute: the default (model/calibration.json) is relative to the working
+    # directory, and without it grasps carry the planner's raw scores.
+    calibration = "/opt/quaygrasp/model/calibration.json"
     max_batch_size = 1
     max_queue_delay_ms = 0
     max_queue_size = 64

@@ -67,7 +67,21 @@ pub fn run(args: ServeArgs) -> Result<()> {
         let server = crate::server::start(&config, backends, model).await?;
         println!("http listening on {}", server.http_addr);
         println!("grpc listening on {}", server.grpc_addr);
-        crate::server::shutdown_signal().await;
+        // SIGHUP reloads the model from the same paths; SIGTERM drains. A reload
+        // runs to its end (a second or two) before a SIGTERM during it is served.
+        let mut reload = crate::server::ReloadSignal::new()?;
+        let shutdown = crate::server::shutdown_signal();
+        tokio::pin!(shutdown);
+        loop {
+            tokio::select! {
+                _ = &mut shutdown => break,
+                _ = reload.recv() => {
+                    let config = config.clone();
+                    // Errors are logged and counted; the running model stays.
+                    let _ = server.reload_with(move || load_backends(&config)).await;
+                }
+            }
+        }
         server.shutdown().await;
         Ok(())
     })

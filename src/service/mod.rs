@@ -15,7 +15,7 @@ use crate::telemetry;
 pub use request::{RawCamera, RawPlanRequest};
 use serde::Serialize;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::sync::Arc;
+use std::sync::{Arc, RwLock};
 use std::time::Duration;
 use tokio::time::Instant;
 
@@ -42,6 +42,15 @@ impl DepthSource {
 pub struct ModelVersion {
     pub name: String,
     pub version: String,
+}
+
+impl ModelVersion {
+    pub fn of(model: &ModelInfo) -> Self {
+        Self {
+            name: model.name.clone(),
+            version: model.version.clone(),
+        }
+    }
 }
 
 /// Milliseconds per stage (CONTRACT.md `timings_ms`).
@@ -89,6 +98,7 @@ pub struct EngineConfig {
     #[serde(skip)]
     pub decode_limits: DecodeLimits,
     /// Maps the planner's raw scores to success probabilities; None keeps them raw.
+    /// The engine starts with this one; a reload replaces it.
     #[serde(skip)]
     pub calibration: Option<Arc<CalibrationSet>>,
 }
@@ -109,7 +119,11 @@ impl Default for EngineConfig {
 pub struct Engine {
     pub config: EngineConfig,
     batcher: Batcher,
-    model: ModelInfo,
+    /// The model new requests are prepared for; a reload replaces it (replies
+    /// name the model that actually ran them).
+    model: RwLock<Arc<ModelInfo>>,
+    /// The confidence calibration in force; a reload replaces it with the model.
+    calibration: RwLock<Option<Arc<CalibrationSet>>>,
     /// Set on SIGTERM: new requests are refused, running ones finish.
     draining: AtomicBool,
     /// Set once warm-up has run.
@@ -159,10 +173,12 @@ async fn blocking<T: Send + 'static>(
 
 impl Engine {
     pub fn new(config: EngineConfig, batcher: Batcher, model: ModelInfo) -> Self {
+        let calibration = RwLock::new(config.calibration.clone());
         Self {
             config,
             batcher,
-            model,
+            model: RwLock::new(Arc::new(model)),
+            calibration,
             draining: AtomicBool::new(false),
             priors: Arc::new(depth::PriorCache::new(PRIOR_CACHE_ENTRIES)),
             warmed: AtomicBool::new(false),
@@ -170,8 +186,49 @@ impl Engine {
         }
     }
 
-    pub fn model(&self) -> &ModelInfo {
-        &self.model
+    /// The model in force (the last one loaded or reloaded).
+    pub fn model(&self) -> Arc<ModelInfo> {
+        Arc::clone(&self.model.read().unwrap_or_else(|e| e.into_inner()))
+    }
+
+    /// The confidence calibration in force.
+    pub fn calibration(&self) -> Option<Arc<CalibrationSet>> {
+        self.calibration
+            .read()
+            .unwrap_or_else(|e| e.into_inner())
+            .clone()
+    }
+
+    /// Swaps in `backends` (one per model thread, loaded and warmed) and the
+    /// calibration fitted for them. The new model must take the same input size
+    /// and prior as the running one: requests already queued were prepared for
+    /// it. Requests in flight finish; each reply names the model that ran it.
+    pub fn reload(
+        &self,
+        backends: Vec<Box<dyn depth::DepthBackend>>,
+        calibration: Option<Arc<CalibrationSet>>,
+    ) -> Result<Arc<ModelInfo>, String> {
+        let new = backends
+            .first()
+            .map(|b| Arc::new(b.info().clone()))
+            .ok_or("no backend loaded")?;
+        let old = self.model();
+        if new.input_size != old.input_size {
+            return Err(format!(
+                "the new model takes {}x{}, the running one {}x{}; restart to change the input size",
+                new.input_size.0, new.input_size.1, old.input_size.0, old.input_size.1
+            ));
+        }
+        if new.structure_prior != old.structure_prior {
+            return Err(
+                "the new model differs in its prior input (structure vs plane); restart to change it"
+                    .into(),
+            );
+        }
+        self.batcher.stage_backends(backends)?;
+        *self.model.write().unwrap_or_else(|e| e.into_inner()) = Arc::clone(&new);
+        *self.calibration.write().unwrap_or_else(|e| e.into_inner()) = calibration;
+        Ok(new)
     }
 
     pub fn batcher(&self) -> &Batcher {
@@ -179,10 +236,7 @@ impl Engine {
     }
 
     pub fn model_version(&self) -> ModelVersion {
-        ModelVersion {
-            name: self.model.name.clone(),
-            version: self.model.version.clone(),
-        }
+        ModelVersion::of(&self.model())
     }
 
     /// Ready: warmed up, the model healthy, not draining.
@@ -208,7 +262,8 @@ impl Engine {
     /// Runs the model once at every batch size up to the limit, so the first real
     /// requests meet warm caches and allocated arenas.
     pub async fn warm_up(&self) -> Result<(), ServiceError> {
-        let (w, h) = self.model.input_size;
+        let input_size = self.model().input_size;
+        let (w, h) = input_size;
         let rgb = image::RgbImage::from_pixel(w, h, image::Rgb([110, 100, 90]));
         let camera = CameraModel {
             width: w,
@@ -227,7 +282,7 @@ impl Engine {
             // Submitted together so the batcher forms a batch of n.
             let mut jobs = Vec::with_capacity(n);
             for _ in 0..n {
-                let frame = prepare(&rgb, &camera, 0.0, None, self.model.input_size)?;
+                let frame = prepare(&rgb, &camera, 0.0, None, input_size)?;
                 let batcher = self.batcher.clone();
                 jobs.push(tokio::spawn(
                     async move { batcher.infer(frame, deadline).await },
@@ -293,8 +348,10 @@ impl Engine {
     ) -> Result<(PlanResponse, DepthImage), ServiceError> {
         let limits = self.config.decode_limits;
         let default_grasps = self.config.default_max_grasps;
-        let input_size = self.model.input_size;
-        let structure_prior = self.model.structure_prior;
+        let (input_size, structure_prior) = {
+            let m = self.model();
+            (m.input_size, m.structure_prior)
+        };
         let priors = self.priors.clone();
         let (decoded, prepared) = blocking(move || {
             let d = request::validate(raw, &limits, default_grasps)?;
@@ -322,19 +379,22 @@ impl Engine {
             ..Default::default()
         };
         telemetry::stage("decode", start.elapsed());
+        // A sensor-only plan names the model in force; a predicted one, the model that ran.
+        let mut model = None;
         let predicted = match prepared {
             Some(frame) => {
                 let inferred = self.batcher.infer(frame, deadline).await?;
                 timings.queue = ms(inferred.queue_time);
                 timings.infer = ms(inferred.infer_time);
                 telemetry::stage("queue", inferred.queue_time);
+                model = Some(ModelVersion::of(&inferred.model));
                 Some(inferred.depth)
             }
             None => None,
         };
         let with_workspace = decoded.workspace.is_some();
         let mut planned = blocking(move || reconstruct_and_plan(decoded, predicted)).await??;
-        if let Some(calibration) = &self.config.calibration {
+        if let Some(calibration) = self.calibration() {
             let key = CalibrationSet::key(with_workspace, planned.source.as_str());
             for g in &mut planned.grasps {
                 g.confidence = calibration.apply(&key, g.confidence);
@@ -353,7 +413,7 @@ impl Engine {
             frame_id: planned.frame_id,
             grasps: planned.grasps,
             depth_source: planned.source,
-            model: self.model_version(),
+            model: model.unwrap_or_else(|| self.model_version()),
             timings_ms: timings,
             frame: "world",
             alignment: planned.alignment,

@@ -153,11 +153,20 @@ fn gripper(g: &GripperSpec) -> Result<GripperSpec, ServiceError> {
 }
 
 fn workspace(w: &Workspace) -> Result<Workspace, ServiceError> {
-    if w.coordinates().any(|v| !v.is_finite()) {
-        return Err(ServiceError::invalid(
-            "workspace",
-            "every value must be finite",
-        ));
+    let fields: [(&str, &[f64]); 5] = [
+        ("workspace.hold_min", &w.hold_min),
+        ("workspace.hold_max", &w.hold_max),
+        ("workspace.hatch_min", &w.hatch_min),
+        ("workspace.hatch_max", &w.hatch_max),
+        ("workspace.hatch_z", std::slice::from_ref(&w.hatch_z)),
+    ];
+    for (field, values) in fields {
+        if let Some(v) = values.iter().find(|v| !v.is_finite()) {
+            return Err(ServiceError::invalid(
+                field,
+                format!("must be finite, got {v}"),
+            ));
+        }
     }
     if (0..3).any(|i| w.hold_min[i] >= w.hold_max[i]) {
         return Err(ServiceError::invalid(
