@@ -3,8 +3,10 @@
 //! wild (NaN, infinities, zero, sign flips, absurd scales, mismatched image
 //! sizes and strides, corrupted PNG bytes, non-finite raw depth). Whatever
 //! arrives, the pipeline answers a plan whose every number is finite or an
-//! INVALID_ARGUMENT naming a request field; it never panics. Complements the
-//! hand-written table in tests/service.rs, which pins each message.
+//! INVALID_ARGUMENT naming a request field; it never panics. The same for the
+//! JSON over HTTP, with leaves removed or retyped and bodies cut short: 200 or
+//! 400 naming a field, never a 500 or a hang. Complements the hand-written
+//! table in tests/service.rs, which pins each message.
 
 mod common;
 
@@ -215,4 +217,118 @@ fn wild_requests_get_a_finite_plan_or_an_invalid_argument_and_never_a_panic() {
         planned > 50 && refused > 50,
         "{planned} planned, {refused} refused"
     );
+}
+
+/// Every path to a value in `v` (objects and arrays included), root first.
+fn paths(v: &serde_json::Value, path: &mut Vec<String>, out: &mut Vec<Vec<String>>) {
+    out.push(path.clone());
+    let children: Vec<(String, &serde_json::Value)> = match v {
+        serde_json::Value::Object(m) => m.iter().map(|(k, x)| (k.clone(), x)).collect(),
+        serde_json::Value::Array(a) => a
+            .iter()
+            .enumerate()
+            .map(|(i, x)| (i.to_string(), x))
+            .collect(),
+        _ => Vec::new(),
+    };
+    for (k, x) in children {
+        path.push(k);
+        paths(x, path, out);
+        path.pop();
+    }
+}
+
+fn at<'a>(v: &'a mut serde_json::Value, path: &[String]) -> &'a mut serde_json::Value {
+    path.iter().fold(v, |cur, k| match cur {
+        serde_json::Value::Array(a) => &mut a[k.parse::<usize>().unwrap()],
+        other => &mut other[k.as_str()],
+    })
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn wild_json_over_http_gets_200_or_400_naming_a_field() {
+    use std::time::Duration;
+    let (server, _) = common::plane_server(common::test_config(), Duration::from_millis(1)).await;
+    let frames = [
+        common::sim_frame(Scenario::Hold, 507, 0),
+        common::sim_frame(Scenario::Bench, 509, 1),
+    ];
+    let mut r = Rng::new(14122026);
+    let (mut planned, mut refused) = (0, 0);
+    for it in 0..300 {
+        let mut v = common::json_request(&frames[it % 2], "wild", r.chance(0.5));
+        let mut edits = Vec::new();
+        for _ in 0..r.int(1, 3) {
+            let mut all = Vec::new();
+            paths(&v, &mut Vec::new(), &mut all);
+            let path = all[r.int(1, all.len() as i64 - 1) as usize].clone();
+            let kind = r.int(0, 9);
+            edits.push(format!("{path:?} <- {kind}"));
+            let (parent, key) = path.split_at(path.len() - 1);
+            let target = at(&mut v, &path);
+            *target = match kind {
+                0 => {
+                    if let serde_json::Value::Object(m) = at(&mut v, parent) {
+                        m.remove(&key[0]);
+                    }
+                    continue;
+                }
+                1 => serde_json::Value::Null,
+                2 => "x".into(),
+                3 => serde_json::json!([]),
+                4 => serde_json::json!({}),
+                5 => (-1).into(),
+                6 => serde_json::json!(1e300),
+                7 => serde_json::json!(u64::MAX),
+                8 => true.into(),
+                _ => serde_json::json!(0.5),
+            };
+        }
+        let mut body = serde_json::to_vec(&v).unwrap();
+        if r.chance(0.1) {
+            body.truncate(r.int(0, body.len() as i64 - 1) as usize);
+            edits.push("cut short".into());
+        }
+        let reply = tokio::time::timeout(
+            Duration::from_secs(30),
+            common::http(
+                server.http_addr,
+                "POST",
+                "/v1/plan",
+                "application/json",
+                &body,
+            ),
+        )
+        .await;
+        let (status, _, reply) = reply.unwrap_or_else(|_| panic!("no answer to {edits:?}"));
+        let text = String::from_utf8_lossy(&reply);
+        match status {
+            200 => planned += 1,
+            400 => {
+                refused += 1;
+                let e: serde_json::Value = serde_json::from_slice(&reply).unwrap();
+                let field = e["error"]["field"].as_str().unwrap_or_default();
+                let root = field.split(['.', '[']).next().unwrap_or_default();
+                assert!(
+                    (FIELDS.contains(&root) || root == "frame_id" || root == "timeout_ms")
+                        && e["error"]["message"]
+                            .as_str()
+                            .is_some_and(|m| m.starts_with(field)),
+                    "{edits:?}: {text}"
+                );
+            }
+            _ => panic!("{status} for {edits:?}: {text}"),
+        }
+    }
+    assert!(
+        planned > 20 && refused > 100,
+        "{planned} planned, {refused} refused"
+    );
+    assert_eq!(
+        common::http(server.http_addr, "GET", "/health/ready", "", b"")
+            .await
+            .0,
+        200
+    );
+    server.shutdown().await;
 }
