@@ -1597,3 +1597,49 @@ fn assert_top_dig_succeeds(f: &sim::Frame, label: &str) {
 fn a_view_smaller_than_the_grab_still_gets_a_bite() {
     assert_top_dig_succeeds(&eval_frame(11, 124), "seed 11 attempt 124");
 }
+
+#[test]
+fn a_predictions_pick_in_a_hold_moves_up_its_ray_towards_the_loads_true_top() {
+    // A 1 m load 4 m off the nadir of a camera 16 m up, predicted at half its
+    // height, as the model puts a hold's loads: every top pixel keeps its ray,
+    // so the predicted top lies 3 % further out (x 4.13 for its centre).
+    let cam = nadir_camera(0.0, 0.0, 16.0, 300.0);
+    let load = SynthBox {
+        c: [4.0, 0.0],
+        half: [0.5, 0.3],
+        yaw: 0.0,
+        height: 1.0,
+    };
+    let mut predicted = render_boxes(&cam, &[load]);
+    let cz = 16.0f32;
+    for z in predicted.data.iter_mut().filter(|z| **z < cz - 1e-3) {
+        *z = cz - (cz - *z) / 2.0;
+    }
+    let ws = test_workspace();
+    let pick_x = |workspace: Option<&Workspace>| {
+        let out = plan(&PlanRequest {
+            depth: &predicted,
+            camera: &cam,
+            gripper: &hold_gripper(),
+            workspace,
+            floor_z: 0.0,
+            max_grasps: 5,
+            sensor_valid: None,
+            prediction_only: true,
+        });
+        let g = top_grasp(&out);
+        assert!(g.position[1].abs() < 0.05, "{:?}", g.position);
+        assert!(g.position[2] < 0.6, "z stays as planned: {:?}", g.position);
+        g.position[0]
+    };
+    // Without a workspace (the bench's case) the pick stays where the
+    // prediction put it; in a hold it moves up the ray to 1.5 × the height.
+    let (kept, moved) = (pick_x(None), pick_x(Some(&ws)));
+    assert!((kept - 4.133).abs() < 0.03, "kept at {kept}");
+    let expected = 4.133 * (16.0 - 0.75) / (16.0 - 0.5);
+    assert!(
+        (moved - expected).abs() < 0.03,
+        "moved to {moved}, expected {expected}"
+    );
+    assert!((moved - 4.0).abs() < 0.6 * (kept - 4.0).abs());
+}
