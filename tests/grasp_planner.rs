@@ -150,6 +150,18 @@ fn plan_simple(
     ws: Option<&Workspace>,
     floor_z: f64,
 ) -> PlanOutput {
+    plan_depth(depth, cam, g, ws, floor_z, false)
+}
+
+/// The planner on `depth`, measured or (`prediction_only`) predicted, five grasps.
+fn plan_depth(
+    depth: &DepthImage,
+    cam: &CameraModel,
+    g: &GripperSpec,
+    ws: Option<&Workspace>,
+    floor_z: f64,
+    prediction_only: bool,
+) -> PlanOutput {
     plan(&PlanRequest {
         depth,
         camera: cam,
@@ -158,7 +170,7 @@ fn plan_simple(
         floor_z,
         max_grasps: 5,
         sensor_valid: None,
-        prediction_only: false,
+        prediction_only,
     })
 }
 
@@ -1073,16 +1085,7 @@ fn jaws_grip_a_low_stack_only_as_deep_as_its_height_calls_for() {
     let g = hold_gripper();
     let grip_of = |height: f64, prediction_only: bool| {
         let depth = render_boxes(&cam, &[stack(height)]);
-        let out = plan(&PlanRequest {
-            depth: &depth,
-            camera: &cam,
-            gripper: &g,
-            workspace: Some(&ws),
-            floor_z: 0.0,
-            max_grasps: 5,
-            sensor_valid: None,
-            prediction_only,
-        });
+        let out = plan_depth(&depth, &cam, &g, Some(&ws), 0.0, prediction_only);
         top_grasp(&out).features.grip_depth
     };
     // Three 0.2 m sacks: 0.6 m, fingers 0.5 m deep.
@@ -1617,16 +1620,7 @@ fn a_predictions_pick_in_a_hold_moves_up_its_ray_towards_the_loads_true_top() {
     }
     let ws = test_workspace();
     let pick_x = |workspace: Option<&Workspace>| {
-        let out = plan(&PlanRequest {
-            depth: &predicted,
-            camera: &cam,
-            gripper: &hold_gripper(),
-            workspace,
-            floor_z: 0.0,
-            max_grasps: 5,
-            sensor_valid: None,
-            prediction_only: true,
-        });
+        let out = plan_depth(&predicted, &cam, &hold_gripper(), workspace, 0.0, true);
         let g = top_grasp(&out);
         assert!(g.position[1].abs() < 0.05, "{:?}", g.position);
         assert!(g.position[2] < 0.6, "z stays as planned: {:?}", g.position);

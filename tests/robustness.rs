@@ -291,13 +291,7 @@ async fn wild_json_over_http_gets_200_or_400_naming_a_field() {
         }
         let reply = tokio::time::timeout(
             Duration::from_secs(30),
-            common::http(
-                server.http_addr,
-                "POST",
-                "/v1/plan",
-                "application/json",
-                &body,
-            ),
+            common::post_plan(server.http_addr, &body),
         )
         .await;
         let (status, _, reply) = reply.unwrap_or_else(|_| panic!("no answer to {edits:?}"));

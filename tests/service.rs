@@ -59,14 +59,7 @@ async fn real_model_over_grpc_and_http() {
 
     // HTTP JSON with base64.
     let body = serde_json::to_vec(&json_request(&frames[2], "h0", true)).unwrap();
-    let (status, _, body) = http(
-        server.http_addr,
-        "POST",
-        "/v1/plan",
-        "application/json",
-        &body,
-    )
-    .await;
+    let (status, _, body) = post_plan(server.http_addr, &body).await;
     assert_eq!(status, 200, "{}", String::from_utf8_lossy(&body));
     let plan: serde_json::Value = serde_json::from_slice(&body).unwrap();
     assert_eq!(plan["frame_id"], "h0");
@@ -222,9 +215,7 @@ async fn overload_refuses_some_answers_all_and_stays_ready() {
     let tasks: Vec<_> = (0..20)
         .map(|_| {
             let (addr, body) = (server.http_addr, body.clone());
-            tokio::spawn(
-                async move { http(addr, "POST", "/v1/plan", "application/json", &body).await },
-            )
+            tokio::spawn(async move { post_plan(addr, &body).await })
         })
         .collect();
     let mut saw_429 = false;
@@ -533,27 +524,9 @@ async fn bad_inputs_get_invalid_argument_naming_the_field() {
         assert!(e["error"]["message"].as_str().unwrap().contains(field));
     }
     // Not JSON at all, and an empty body.
-    let (status, _, body) = http(
-        server.http_addr,
-        "POST",
-        "/v1/plan",
-        "application/json",
-        b"{\"frame_id\": ",
-    )
-    .await;
+    let (status, _, body) = post_plan(server.http_addr, b"{\"frame_id\": ").await;
     assert_eq!(status, 400, "{}", String::from_utf8_lossy(&body));
-    assert_eq!(
-        http(
-            server.http_addr,
-            "POST",
-            "/v1/plan",
-            "application/json",
-            b""
-        )
-        .await
-        .0,
-        400
-    );
+    assert_eq!(post_plan(server.http_addr, b"").await.0, 400);
     // gRPC: the same checks, INVALID_ARGUMENT naming the field.
     type GrpcEdit = Box<dyn Fn(&mut pb::PlanRequest)>;
     let grpc_cases: Vec<(&str, GrpcEdit)> = vec![
@@ -676,8 +649,7 @@ async fn reload_swaps_the_model_under_load_and_a_failed_one_keeps_the_running_mo
     let plan = |addr| {
         let body = body.clone();
         tokio::spawn(async move {
-            let (status, _, reply) =
-                http(addr, "POST", "/v1/plan", "application/json", &body).await;
+            let (status, _, reply) = post_plan(addr, &body).await;
             assert_eq!(status, 200, "{}", String::from_utf8_lossy(&reply));
             let v: serde_json::Value = serde_json::from_slice(&reply).unwrap();
             v["model"]["version"].as_str().unwrap().to_string()

@@ -97,8 +97,7 @@ async fn sighup_reloads_the_model_a_broken_file_keeps_it_and_sigterm_drains() {
     let frame = common::sim_frame(quaygrasp::sim::Scenario::Hold, 511, 0);
     let body =
         serde_json::to_vec(&common::json_request(&frame, "after-failed-reload", false)).unwrap();
-    let (status, _, reply) =
-        common::http(addr, "POST", "/v1/plan", "application/json", &body).await;
+    let (status, _, reply) = common::post_plan(addr, &body).await;
     assert_eq!(status, 200, "{}", String::from_utf8_lossy(&reply));
 
     // The file is whole again: the next SIGHUP swaps it in.
@@ -106,7 +105,7 @@ async fn sighup_reloads_the_model_a_broken_file_keeps_it_and_sigterm_drains() {
     signal(&child, "HUP");
     reloads(addr, "ok", 1).await;
     assert_eq!(model_version(addr).await, version);
-    let (status, _, _) = common::http(addr, "POST", "/v1/plan", "application/json", &body).await;
+    let (status, _, _) = common::post_plan(addr, &body).await;
     assert_eq!(status, 200);
 
     signal(&child, "TERM");

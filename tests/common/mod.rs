@@ -99,6 +99,11 @@ pub async fn wait_ready(addr: SocketAddr) {
     panic!("server never became ready");
 }
 
+/// `POST /v1/plan` with a JSON body; returns (status, headers, body).
+pub async fn post_plan(addr: SocketAddr, json: &[u8]) -> (u16, String, Vec<u8>) {
+    http(addr, "POST", "/v1/plan", "application/json", json).await
+}
+
 /// One HTTP/1.1 request with `Connection: close`; returns (status, headers, body).
 pub async fn http(
     addr: SocketAddr,
