@@ -200,11 +200,6 @@ impl Batcher {
         self.config
     }
 
-    /// Model threads, one per backend.
-    pub fn instances(&self) -> usize {
-        self.shared.staged.lock().map(|s| s.len()).unwrap_or(0)
-    }
-
     /// Stages one replacement backend per model thread. Each thread swaps its
     /// own in before its next batch (a batch already running finishes on the
     /// old model); a second reload before then replaces the staged one.
