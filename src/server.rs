@@ -251,10 +251,13 @@ impl ReloadSignal {
     }
 
     pub async fn recv(&mut self) {
+        // A closed signal stream (the runtime shutting down) must not read
+        // as an endless run of SIGHUPs.
         #[cfg(unix)]
-        self.hangup.recv().await;
-        #[cfg(not(unix))]
-        std::future::pending::<()>().await;
+        if self.hangup.recv().await.is_some() {
+            return;
+        }
+        std::future::pending::<()>().await
     }
 }
 
