@@ -670,15 +670,7 @@ async fn reload_swaps_the_model_under_load_and_a_failed_one_keeps_the_running_mo
     for t in after {
         assert_eq!(t.await.unwrap(), "reloaded");
     }
-    let model = |addr| async move {
-        let (status, _, body) = http(addr, "GET", "/v1/model", "", b"").await;
-        assert_eq!(status, 200);
-        serde_json::from_slice::<serde_json::Value>(&body).unwrap()["version"]
-            .as_str()
-            .unwrap()
-            .to_string()
-    };
-    assert_eq!(model(server.http_addr).await, "reloaded");
+    assert_eq!(model_version(server.http_addr).await, "reloaded");
 
     // Failed reloads: the running model stays in force and the service ready.
     let missing = server
@@ -706,7 +698,7 @@ async fn reload_swaps_the_model_under_load_and_a_failed_one_keeps_the_running_mo
             .contains("2 backends for 1 model threads"),
         "{too_many}"
     );
-    assert_eq!(model(server.http_addr).await, "reloaded");
+    assert_eq!(model_version(server.http_addr).await, "reloaded");
     assert_eq!(plan(server.http_addr).await.unwrap(), "reloaded");
     assert_eq!(
         http(server.http_addr, "GET", "/health/ready", "", b"")

@@ -40,15 +40,6 @@ async fn reloads(addr: SocketAddr, result: &str, n: u64) {
     panic!("no {n} reload(s) with result {result}");
 }
 
-async fn model_version(addr: SocketAddr) -> String {
-    let (status, _, body) = common::http(addr, "GET", "/v1/model", "", b"").await;
-    assert_eq!(status, 200);
-    serde_json::from_slice::<serde_json::Value>(&body).unwrap()["version"]
-        .as_str()
-        .unwrap()
-        .to_string()
-}
-
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn sighup_reloads_the_model_a_broken_file_keeps_it_and_sigterm_drains() {
     let committed = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("model/quaydepth.onnx");
@@ -84,7 +75,7 @@ async fn sighup_reloads_the_model_a_broken_file_keeps_it_and_sigterm_drains() {
     .await
     .unwrap();
     common::wait_ready(addr).await;
-    let version = model_version(addr).await;
+    let version = common::model_version(addr).await;
 
     // A truncated file: the reload fails, the running model keeps serving.
     std::fs::write(&model, b"not an onnx model").unwrap();
@@ -104,7 +95,7 @@ async fn sighup_reloads_the_model_a_broken_file_keeps_it_and_sigterm_drains() {
     std::fs::copy(&committed, &model).unwrap();
     signal(&child, "HUP");
     reloads(addr, "ok", 1).await;
-    assert_eq!(model_version(addr).await, version);
+    assert_eq!(common::model_version(addr).await, version);
     let (status, _, _) = common::post_plan(addr, &body).await;
     assert_eq!(status, 200);
 

@@ -578,11 +578,8 @@ pub const PREDICTED_HEIGHT_LIFT: f64 = 1.5;
 
 /// Moves `pick` along the camera ray through its top (its height above
 /// `floor`) to `lift` times that height above the floor; z and every other
-/// field stay.
+/// field stay. Picks only: a dig's height is the material's level, not a top.
 fn lift_along_ray(pick: &mut Grasp, camera: &CameraModel, floor: &fit::PlaneFit, lift: f64) {
-    if pick.kind != GraspKind::Pick {
-        return;
-    }
     let c = camera.centre();
     let (x, y) = (pick.position[0], pick.position[1]);
     let floor_z = floor.z_at(x, y);
@@ -738,6 +735,7 @@ pub fn plan(req: &PlanRequest) -> PlanOutput {
     } else {
         candidates::picks(&ctx, &mut rejected)
     };
+    // Before the digs join: `grasps` holds picks only here.
     if req.prediction_only && ws.is_some() {
         for pick in &mut grasps {
             lift_along_ray(pick, &cam, &floor.plane, PREDICTED_HEIGHT_LIFT);

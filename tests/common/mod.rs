@@ -99,6 +99,16 @@ pub async fn wait_ready(addr: SocketAddr) {
     panic!("server never became ready");
 }
 
+/// The model version `GET /v1/model` reports.
+pub async fn model_version(addr: SocketAddr) -> String {
+    let (status, _, body) = http(addr, "GET", "/v1/model", "", b"").await;
+    assert_eq!(status, 200);
+    serde_json::from_slice::<serde_json::Value>(&body).unwrap()["version"]
+        .as_str()
+        .unwrap()
+        .to_string()
+}
+
 /// `POST /v1/plan` with a JSON body; returns (status, headers, body).
 pub async fn post_plan(addr: SocketAddr, json: &[u8]) -> (u16, String, Vec<u8>) {
     http(addr, "POST", "/v1/plan", "application/json", json).await
