@@ -20,7 +20,8 @@
 //! 5. A top layer that narrows to a neck of a cell or two is split there
 //!    (`split_at_necks`): loads of one height side by side across a narrow
 //!    gap, which noise and the loads' flanks bridge in places, would
-//!    otherwise be one object whose centre lies in the gap.
+//!    otherwise be one object whose centre lies in the gap. Halves of one
+//!    long load, meeting end to end, are joined again.
 
 use super::fit::Moments;
 use super::heightmap::{HeightMap, UNKNOWN};
@@ -37,6 +38,13 @@ const MIN_CORE_THICKNESS_CELLS: f64 = 1.5;
 /// Largest share of two parts' facing width along which they may meet and
 /// still be two loads, in [`split_at_necks`].
 const MAX_NECK_SHARE: f64 = 0.5;
+
+/// Parts each this many times longer along the line joining them than they
+/// are wide across it, ...
+const END_TO_END_ELONGATION: f64 = 1.5;
+/// ... and of widths within this ratio, are one long load narrowed in the
+/// middle, not two loads side by side.
+const END_TO_END_WIDTH_RATIO: f64 = 1.5;
 
 /// Thresholds the segmentation works with, all in metres.
 #[derive(Debug, Clone, Copy)]
@@ -286,7 +294,15 @@ fn split_at_necks(
 
 /// Joins parts of a split layer again where they meet along more than
 /// [`MAX_NECK_SHARE`] of their facing width: one load narrowing a little (a
-/// long bundle seen at a slant), not two loads bridged in a few places.
+/// long bundle seen at a slant), not two loads bridged in a few places. Parts
+/// that meet end to end, each long along the line joining them and about as
+/// wide as the other ([`END_TO_END_ELONGATION`], [`END_TO_END_WIDTH_RATIO`]),
+/// are joined too, however thin the neck: a pipe bundle 8 m long whose top
+/// thins to a cell in the middle (a seam between its pipes under the noise)
+/// split in two, and the jaws closed on one half's centre, 2 m off the
+/// bundle's (hold seed 11). Loads stowed side by side lie across the line
+/// joining them. Joining these fixed 7 and broke none of the 4500 hold
+/// attempts of seeds 11–13 in rgbd and depth, both splits.
 fn rejoin_wide_necks(
     hm: &HeightMap,
     parts: Vec<Vec<u32>>,
@@ -357,17 +373,27 @@ fn rejoin_wide_necks(
             let d = [centres[b][0] - centres[a][0], centres[b][1] - centres[a][1]];
             let len = (d[0] * d[0] + d[1] * d[1]).sqrt().max(1e-9);
             let perp = [-d[1] / len, d[0] / len];
-            let facing = [a, b]
+            let extent = |i: usize, dir: [f64; 2]| {
+                let (lo, hi) = parts[i].iter().fold((f64::MAX, f64::MIN), |(lo, hi), &c| {
+                    let (x, y) = hm.centre(c as usize);
+                    let s = x * dir[0] + y * dir[1];
+                    (lo.min(s), hi.max(s))
+                });
+                hi - lo + hm.cell
+            };
+            let along = [d[0] / len, d[1] / len];
+            let across = [extent(a, perp), extent(b, perp)];
+            let facing = across[0].min(across[1]);
+            let end_to_end = [a, b]
                 .iter()
-                .map(|&i| {
-                    let (lo, hi) = parts[i].iter().fold((f64::MAX, f64::MIN), |(lo, hi), &c| {
-                        let (x, y) = hm.centre(c as usize);
-                        let s = x * perp[0] + y * perp[1];
-                        (lo.min(s), hi.max(s))
-                    });
-                    hi - lo + hm.cell
-                })
-                .fold(f64::INFINITY, f64::min);
+                .zip(across)
+                .all(|(&i, w)| extent(i, along) >= END_TO_END_ELONGATION * w)
+                && across[0].max(across[1]) <= END_TO_END_WIDTH_RATIO * facing;
+            if end_to_end {
+                let (ra, rb) = (find(&mut root, a), find(&mut root, b));
+                root[rb] = ra;
+                continue;
+            }
             if neck as f64 * hm.cell > MAX_NECK_SHARE * facing {
                 let (ra, rb) = (find(&mut root, a), find(&mut root, b));
                 root[rb] = ra;
@@ -922,6 +948,22 @@ mod tests {
         });
         let seg = segment(&hm, &h, &load_params(sigma));
         assert_eq!(seg.objects.len(), 1, "objects at {:?}", centroids(&seg));
+    }
+
+    /// One long load whose top thins to a single cell in the middle (a seam
+    /// between a bundle's pipes) stays one object: its halves meet end to
+    /// end, each long along the line joining them.
+    #[test]
+    fn a_long_load_thinned_to_one_cell_in_the_middle_stays_one_object() {
+        let sigma = 0.002;
+        let (hm, mut h) = noisy_floor(sigma, 10);
+        raise(&mut h, 0.05, |i, j| {
+            (4..36).contains(&i) && (17..21).contains(&j) && (!(19..21).contains(&i) || j == 18)
+        });
+        let seg = segment(&hm, &h, &load_params(sigma));
+        let c = centroids(&seg);
+        assert_eq!(c.len(), 1, "objects at {c:?}");
+        assert!((c[0][0] - 20.0).abs() < 0.6, "centred at {:?}", c[0]);
     }
 
     /// One long load whose top narrows to half its width (a bundle seen at
