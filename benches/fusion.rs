@@ -50,12 +50,24 @@ fn bench_refine(c: &mut Criterion) {
             .collect();
         let table_z = f.scene.table_z.expect("a bench scene");
         // The frame takes the whole path: plane-dominated, with objects by colour.
-        let r = refine::refine_on_plane(&rgb, &mut predicted.clone(), &f.scene.camera, table_z);
+        let r = refine::refine_on_plane(
+            &rgb,
+            &mut predicted.clone(),
+            &f.scene.camera,
+            table_z,
+            false,
+        );
         assert!(r.is_some_and(|r| r.colour_objects > 0), "{r:?}");
         g.bench_function(format!("refine_on_plane_{w}x{h}"), |b| {
             b.iter(|| {
                 let mut depth = predicted.clone();
-                refine::refine_on_plane(black_box(&rgb), &mut depth, &f.scene.camera, table_z)
+                refine::refine_on_plane(
+                    black_box(&rgb),
+                    &mut depth,
+                    &f.scene.camera,
+                    table_z,
+                    false,
+                )
             })
         });
     }

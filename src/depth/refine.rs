@@ -112,11 +112,22 @@ pub struct Refinement {
 /// camera's resolution) in place, for a view of the plane z = `plane_z`.
 /// `None`: the view is not plane-dominated, or the frame does not match the
 /// camera; the depth is then unchanged, as it is when no object shows by colour.
+///
+/// `dark_loads`: a pixel the prediction lifts that is only darker than the
+/// plane is an object (a hold: a brown coil or a grey bale on a rusty tank
+/// top under floodlights), or, when false, a shadow on it (a bench: a lit
+/// table, where the prediction's blur lifts the shadows beside each object,
+/// and an object grown by its shadow came out too wide for the gripper or
+/// centred off its middle). Bench rgb successes of 135 with shadows taken
+/// for table, seeds 11, 12, 13 (test, calibration split): 74, 75; 76, 80;
+/// 80, 89 against 74, 76; 73, 70; 78, 83. Hold rgb, seeds 11 and 12: 97,
+/// 109; 103, 99 against 109, 101; 105, 97, so a hold keeps them.
 pub fn refine_on_plane(
     rgb: &RgbImage,
     depth: &mut [f32],
     camera: &CameraModel,
     plane_z: f64,
+    dark_loads: bool,
 ) -> Option<Refinement> {
     let (w, h) = (camera.width as usize, camera.height as usize);
     if rgb.dimensions() != (camera.width, camera.height) || depth.len() != w * h {
@@ -149,7 +160,7 @@ pub fn refine_on_plane(
     let object: Vec<bool> = rgb
         .pixels()
         .zip(&rise)
-        .map(|(px, &r)| !r.is_nan() && colour.is_object(px.0, r >= ON_PLANE))
+        .map(|(px, &r)| !r.is_nan() && colour.is_object(px.0, r >= ON_PLANE, dark_loads))
         .collect();
     let min_pixels = (MIN_COMPONENT_PIXELS * (w * h) as f64 / (320.0 * 240.0)).max(1.0) as usize;
     let mut objects = super::components4(&object, w, h);
@@ -279,8 +290,9 @@ impl ColourModel {
         }
     }
 
-    /// Whether `px` is an object's colour; `lifted`: the prediction lifts it off the plane.
-    fn is_object(&self, px: [u8; 3], lifted: bool) -> bool {
+    /// Whether `px` is an object's colour; `lifted`: the prediction lifts it
+    /// off the plane; `dark_loads`: see [`refine_on_plane`].
+    fn is_object(&self, px: [u8; 3], lifted: bool, dark_loads: bool) -> bool {
         let (c, sum) = chroma_of(px);
         let quantisation = QUANTISATION_LEVELS / sum;
         // Squared distances: this runs for every pixel.
@@ -291,11 +303,16 @@ impl ColourModel {
             })
             .sum();
         let brightness = (sum.ln() - self.brightness) / self.brightness_spread;
+        let lifted_brightness = if dark_loads {
+            brightness.abs()
+        } else {
+            brightness
+        };
         chroma2 > COLOUR_SIGMAS * COLOUR_SIGMAS
             || brightness > COLOUR_SIGMAS
             || (lifted
                 && (chroma2 > LIFTED_COLOUR_SIGMAS * LIFTED_COLOUR_SIGMAS
-                    || brightness.abs() > LIFTED_COLOUR_SIGMAS))
+                    || lifted_brightness > LIFTED_COLOUR_SIGMAS))
     }
 }
 
@@ -377,7 +394,8 @@ mod tests {
         let rgb = image(square);
         // The object's mound (centred off the object) and a phantom mound on bare table.
         let mut depth = prediction(&[(225.0, 125.0, 0.01), (60.0, 60.0, 0.03)]);
-        let r = refine_on_plane(&rgb, &mut depth, &cam, PLANE_Z).expect("a plane-dominated view");
+        let r =
+            refine_on_plane(&rgb, &mut depth, &cam, PLANE_Z, true).expect("a plane-dominated view");
         assert_eq!(r.colour_objects, 1, "{r:?}");
         let plane = plane_depth(&cam, 1.0);
         let raised: Vec<usize> = (0..depth.len()).filter(|&k| depth[k] < plane[k]).collect();
@@ -410,19 +428,35 @@ mod tests {
         let greener = [60, 119, 160];
         let rgb = image_with(square, greener.map(|c| c as i32));
         let colour = ColourModel::fit(&rgb, &vec![true; 320 * 240]);
-        assert!(!colour.is_object(greener, false) && colour.is_object(greener, true));
+        assert!(!colour.is_object(greener, false, true) && colour.is_object(greener, true, true));
         // A flat prediction: the colour alone is too weak, nothing is raised.
         let mut flat = prediction(&[]);
-        let r = refine_on_plane(&rgb, &mut flat, &cam, PLANE_Z).unwrap();
+        let r = refine_on_plane(&rgb, &mut flat, &cam, PLANE_Z, true).unwrap();
         assert_eq!(r.colour_objects, 0, "{r:?}");
         // The prediction's mound over it confirms the colour: one object, on the square.
         let mut depth = prediction(&[(220.0, 120.0, 0.05)]);
-        let r = refine_on_plane(&rgb, &mut depth, &cam, PLANE_Z).unwrap();
+        let r = refine_on_plane(&rgb, &mut depth, &cam, PLANE_Z, true).unwrap();
         assert_eq!(r.colour_objects, 1, "{r:?}");
         let plane = plane_depth(&cam, 1.0);
         let raised = (0..depth.len()).filter(|&k| depth[k] < plane[k]);
         assert!(raised.clone().count() > 1000);
         assert!(raised.into_iter().all(|k| on(square, k)));
+    }
+
+    /// A shadow (the table's colour at half the light) that the prediction's
+    /// blur lifts is a load in a hold, where loads may be darker than the
+    /// tank top, and stays table on a bench.
+    #[test]
+    fn a_lifted_shadow_is_a_load_in_a_hold_and_table_on_a_bench() {
+        let cam = camera();
+        let square = (200, 100, 40);
+        let rgb = image_with(square, [30, 55, 80]);
+        let mound = [(220.0, 120.0, 0.05)];
+        for (dark_loads, objects) in [(true, 1), (false, 0)] {
+            let mut depth = prediction(&mound);
+            let r = refine_on_plane(&rgb, &mut depth, &cam, PLANE_Z, dark_loads).unwrap();
+            assert_eq!(r.colour_objects, objects, "dark_loads {dark_loads}: {r:?}");
+        }
     }
 
     #[test]
@@ -440,7 +474,7 @@ mod tests {
         let colour = ColourModel::fit(&rgb, &vec![true; 320 * 240]);
         let objects = rgb
             .pixels()
-            .filter(|p| colour.is_object(p.0, false))
+            .filter(|p| colour.is_object(p.0, false, true))
             .count();
         assert!(
             objects < 320 * 240 / 1000,
@@ -454,7 +488,7 @@ mod tests {
         // Right of the image centre: a box's visible side is its left (towards the nadir).
         let rgb = image((240, 100, 40));
         let mut depth = prediction(&[(260.0, 120.0, 0.15)]);
-        refine_on_plane(&rgb, &mut depth, &cam, PLANE_Z).unwrap();
+        refine_on_plane(&rgb, &mut depth, &cam, PLANE_Z, true).unwrap();
         let plane = plane_depth(&cam, 1.0);
         let raised_columns: Vec<u32> = (0..depth.len())
             .filter(|&k| depth[k] < plane[k])
@@ -477,20 +511,20 @@ mod tests {
         }
         let before = heap.clone();
         assert_eq!(
-            refine_on_plane(&image((0, 0, 0)), &mut heap, &cam, PLANE_Z),
+            refine_on_plane(&image((0, 0, 0)), &mut heap, &cam, PLANE_Z, true),
             None
         );
         assert_eq!(heap, before);
         // Only a mound, and no colour but the table's: an object the table's colour.
         let mut depth = prediction(&[(160.0, 120.0, 0.03)]);
         let before = depth.clone();
-        let r = refine_on_plane(&image((0, 0, 0)), &mut depth, &cam, PLANE_Z).unwrap();
+        let r = refine_on_plane(&image((0, 0, 0)), &mut depth, &cam, PLANE_Z, true).unwrap();
         assert_eq!(r.colour_objects, 0);
         assert_eq!(depth, before);
         // A frame that does not match the camera.
         let mut short = vec![1.0; 10];
         assert_eq!(
-            refine_on_plane(&image((0, 0, 0)), &mut short, &cam, PLANE_Z),
+            refine_on_plane(&image((0, 0, 0)), &mut short, &cam, PLANE_Z, true),
             None
         );
     }

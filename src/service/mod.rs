@@ -476,8 +476,16 @@ pub fn reconstruct_and_plan(
         (None, Some(mut p)) => {
             // Without a sensor the image sharpens the prediction on a plane-dominated view.
             if let Some(rgb) = &d.rgb {
-                let refined =
-                    depth::refine::refine_on_plane(rgb, &mut p.data, &d.camera, d.floor_z);
+                // A hold's loads may be darker than its tank top; on a bench
+                // (no workspace) only shadows are.
+                let dark_loads = d.workspace.is_some();
+                let refined = depth::refine::refine_on_plane(
+                    rgb,
+                    &mut p.data,
+                    &d.camera,
+                    d.floor_z,
+                    dark_loads,
+                );
                 tracing::debug!(?refined, "prediction refined on the reference plane");
             }
             (p.data, None, DepthSource::Predicted, None)
