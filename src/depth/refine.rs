@@ -63,7 +63,8 @@ pub const MIN_PLANE_SHARE: f64 = 0.3;
 pub const COLOUR_SIGMAS: f32 = 8.0;
 /// Robust spreads beyond which the colour of a pixel the prediction lifts off
 /// the plane (by at least the on-plane tolerance, 1 % of the camera's height)
-/// is not the plane's; brighter or darker.
+/// is not the plane's; brighter, or darker where loads may be (a hold: see
+/// `dark_loads` in [`refine_on_plane`]; on a bench a darker one is shadow).
 /// Successes of 135 bench and 375 hold rgb attempts, with the quantisation
 /// floor, for seeds 11, 12 and 13: 74, 69, 75 and 100, 91, 84 (before: 70, 68,
 /// 71 and 83, 78, 61). Without the floor, seed 11: 73 and 98; 4 spreads: 72
