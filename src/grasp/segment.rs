@@ -384,17 +384,15 @@ fn rejoin_wide_necks(
             let along = [d[0] / len, d[1] / len];
             let across = [extent(a, perp), extent(b, perp)];
             let facing = across[0].min(across[1]);
-            let end_to_end = [a, b]
-                .iter()
-                .zip(across)
-                .all(|(&i, w)| extent(i, along) >= END_TO_END_ELONGATION * w)
-                && across[0].max(across[1]) <= END_TO_END_WIDTH_RATIO * facing;
-            if end_to_end {
-                let (ra, rb) = (find(&mut root, a), find(&mut root, b));
-                root[rb] = ra;
-                continue;
-            }
-            if neck as f64 * hm.cell > MAX_NECK_SHARE * facing {
+            let wide_neck = neck as f64 * hm.cell > MAX_NECK_SHARE * facing;
+            let end_to_end = || {
+                across[0].max(across[1]) <= END_TO_END_WIDTH_RATIO * facing
+                    && [a, b]
+                        .iter()
+                        .zip(across)
+                        .all(|(&i, w)| extent(i, along) >= END_TO_END_ELONGATION * w)
+            };
+            if wide_neck || end_to_end() {
                 let (ra, rb) = (find(&mut root, a), find(&mut root, b));
                 root[rb] = ra;
             }
