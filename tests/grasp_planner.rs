@@ -1637,3 +1637,41 @@ fn a_predictions_pick_in_a_hold_moves_up_its_ray_towards_the_loads_true_top() {
     );
     assert!((moved - 4.0).abs() < 0.6 * (kept - 4.0).abs());
 }
+
+/// A screwdriver as the colour refinement of a prediction gives it
+/// (src/depth/refine.rs): one flat top 2 cm high over its whole outline, a
+/// handle 3 cm wide and a shaft 8 mm wide along the same axis. The jaws centre
+/// on the top's points, most of them the handle's; on predicted heights the
+/// plan's estimate of the load's centre is the middle of the outline, and on
+/// measured heights it is the jaws' centre.
+#[test]
+fn the_load_centre_of_a_handle_and_shaft_is_their_middle_on_predicted_heights() {
+    let cam = nadir_camera(0.0, 0.0, 0.8, 300.0);
+    let handle = SynthBox {
+        c: [-0.05, 0.0],
+        half: [0.045, 0.015],
+        yaw: 0.0,
+        height: 0.02,
+    };
+    let shaft = SynthBox {
+        c: [0.055, 0.0],
+        half: [0.06, 0.004],
+        yaw: 0.0,
+        height: 0.02,
+    };
+    // The outline runs from x = −0.095 to 0.115: its middle is x = 0.01.
+    let depth = render_boxes(&cam, &[handle, shaft]);
+    let bench = bench_gripper(0.025);
+    let predicted = plan_depth(&depth, &cam, &bench, None, 0.0, true);
+    let g = top_grasp(&predicted);
+    assert!(
+        g.position[0] < -0.01,
+        "jaws towards the handle: {:?}",
+        g.position
+    );
+    let c = g.object_centre.expect("a pick carries its load's centre");
+    assert!((c[0] - 0.01).abs() < 0.005 && c[1].abs() < 0.003, "{c:?}");
+    let measured = plan_simple(&depth, &cam, &bench, None, 0.0);
+    let g = top_grasp(&measured);
+    assert_eq!(g.object_centre, Some(g.position));
+}

@@ -145,6 +145,8 @@ pub fn response(p: PlanResponse) -> pb::PlanResponse {
                 confidence: g.confidence,
                 object_id: g.object_id,
                 pixel: g.pixel.to_vec(),
+                bite_volume_m3: g.bite_volume_m3,
+                object_centre: g.object_centre.map(|c| c.to_vec()).unwrap_or_default(),
             })
             .collect(),
         depth_source: p.depth_source.as_str().into(),

@@ -22,6 +22,11 @@ fn vec_n(n: usize) -> Value {
     json!({"type": "array", "items": {"type": "number"}, "minItems": n, "maxItems": n})
 }
 
+fn described(mut schema: Value, description: &str) -> Value {
+    schema["description"] = json!(description);
+    schema
+}
+
 fn error_response(description: &str) -> Value {
     json!({"description": description, "content": {"application/json": {"schema": {"$ref": "#/components/schemas/Error"}}}})
 }
@@ -123,7 +128,9 @@ pub fn document() -> Value {
                         "rank": {"type": "integer"}, "kind": {"type": "string", "enum": ["pick", "dig"]},
                         "position": vec_n(3), "orientation": vec_n(4), "approach": vec_n(3), "closing_axis": vec_n(3),
                         "width": {"type": "number"}, "confidence": {"type": "number", "minimum": 0, "maximum": 1},
-                        "object_id": {"type": "integer"}, "pixel": {"type": "array", "items": {"type": "integer"}}
+                        "object_id": {"type": "integer"}, "pixel": {"type": "array", "items": {"type": "integer"}},
+                        "bite_volume_m3": {"type": "number", "description": "Dig: estimated material in the bite, m³"},
+                        "object_centre": described(vec_n(3), "Pick: estimated centre of the whole load (world, at its top); the jaws' centre (position) need not share it")
                     }
                 },
                 "Plan": {

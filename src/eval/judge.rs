@@ -461,13 +461,16 @@ fn collides(
         .any(|o| hit(o, &sweep))
 }
 
-/// Pose detection: the grasp centre within [`POSE_POSITION_SHARE`] of the target's
-/// size from its centre (xy), and the closing axis within [`POSE_YAW_DEG`] of the
-/// target's narrowest horizontal direction, modulo its symmetry.
+/// Pose detection: the planner's estimate of the load's centre
+/// ([`Grasp::object_centre`], else the grasp centre) within
+/// [`POSE_POSITION_SHARE`] of the target's size from its centre (xy), and the
+/// closing axis within [`POSE_YAW_DEG`] of the target's narrowest horizontal
+/// direction, modulo its symmetry.
 fn pose_ok(target: &SceneObject, g: &Grasp, profile: &[f64]) -> bool {
-    let com = target.pose.translation_vector();
+    let centre = target.pose.translation_vector();
     let size = profile.iter().copied().fold(0.0, f64::max);
-    let d = ((g.position[0] - com.x).powi(2) + (g.position[1] - com.y).powi(2)).sqrt();
+    let [x, y, _] = g.object_centre.unwrap_or(g.position);
+    let d = ((x - centre.x).powi(2) + (y - centre.y).powi(2)).sqrt();
     let position_ok = d <= POSE_POSITION_SHARE * size;
     let (lo, hi) = profile
         .iter()
@@ -630,6 +633,7 @@ mod tests {
             object_id: 1,
             pixel: [0, 0],
             bite_volume_m3: None,
+            object_centre: None,
             features,
         }
     }
@@ -669,6 +673,19 @@ mod tests {
         let v = judge(&crate_scene(vec![]), &pick(0.7, 0.0, [0.0, 1.0], 1.2));
         assert!(v.failed.contains(&Rule::Stable), "{:?}", v.failed);
         assert_eq!(v.pose_ok, Some(false));
+    }
+
+    #[test]
+    fn pose_is_judged_on_the_estimated_load_centre_where_one_is_given() {
+        // 0.3 m off a 2 m crate's centre: stable, but outside the pose's 10 %.
+        let mut g = pick(0.3, 0.0, [0.0, 1.0], 1.2);
+        let v = judge(&crate_scene(vec![]), &g);
+        assert!(v.success(), "{:?}", v.failed);
+        assert_eq!(v.pose_ok, Some(false));
+        g.object_centre = Some([0.05, 0.0, 1.0]);
+        assert_eq!(judge(&crate_scene(vec![]), &g).pose_ok, Some(true));
+        g.object_centre = Some([0.25, 0.0, 1.0]);
+        assert_eq!(judge(&crate_scene(vec![]), &g).pose_ok, Some(false));
     }
 
     #[test]

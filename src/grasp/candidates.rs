@@ -274,6 +274,11 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
         Some(_) => peer_area_ratios(objs, &fits, ctx.params.sigma),
         None => vec![0.0; objs.len()],
     };
+    let centres = if ctx.params.measured_heights {
+        vec![None; objs.len()]
+    } else {
+        footprint_centres(ctx, &fits)
+    };
     let mut out = Vec::new();
     for (oi, obj) in objs.iter().enumerate() {
         let Some(f) = &fits[oi] else {
@@ -341,9 +346,69 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
                 }
             }
         }
+        if let Some(g) = &mut best {
+            g.object_centre = Some(match centres[oi] {
+                Some([x, y]) => [x, y, ctx.floor.z_at(x, y) + obj.top_h as f64],
+                None => g.position,
+            });
+        }
         out.extend(best);
     }
     out
+}
+
+/// Share of a footprint's points cut from each end of its extents: stray
+/// points of the floor's noise beside a load.
+const CENTRE_TRIM: f64 = 0.01;
+
+/// Midpoint of the trimmed extent of `pts` along `dir`.
+fn trimmed_mid(pts: &[[f64; 2]], dir: [f64; 2], scratch: &mut Vec<f64>) -> f64 {
+    scratch.clear();
+    scratch.extend(pts.iter().map(|q| q[0] * dir[0] + q[1] * dir[1]));
+    scratch.sort_by(f64::total_cmp);
+    let cut = ((scratch.len() as f64) * CENTRE_TRIM) as usize;
+    0.5 * (scratch[cut] + scratch[scratch.len() - 1 - cut])
+}
+
+/// Per object, the middle of its whole footprint (the points of its top layer
+/// and flank cells) along and across the footprint's principal axes: the
+/// load's centre where heights are predicted.
+///
+/// The jaws centre on the top layer, where the load is tallest. A
+/// prediction's heights within a load are blurred, so its top layer is one
+/// part of the load (a screwdriver's handle, one side of a lying bottle), not
+/// the middle of it, while the colour refinement outlines the load's
+/// footprint whole. Measured heights show the top face, which an oblique view
+/// sees whole; the footprint there also holds the near side's wall and not
+/// the far one's, so with a sensor the jaws' centre is the load's.
+fn footprint_centres(ctx: &Context, fits: &[Option<ObjectFit>]) -> Vec<Option<[f64; 2]>> {
+    let objs = &ctx.seg.objects;
+    let mut owner = vec![NONE; ctx.hm.top.len()];
+    for (oi, o) in objs.iter().enumerate() {
+        for &c in o.cells.iter().chain(&o.flank) {
+            owner[c as usize] = oi as u32;
+        }
+    }
+    let mut pts: Vec<Vec<[f64; 2]>> = vec![Vec::new(); objs.len()];
+    for (i, &k) in ctx.point_cell.iter().enumerate() {
+        if k != NONE && owner[k as usize] != NONE {
+            pts[owner[k as usize] as usize].push([ctx.cloud.x[i] as f64, ctx.cloud.y[i] as f64]);
+        }
+    }
+    let mut scratch = Vec::new();
+    pts.iter()
+        .zip(fits)
+        .map(|(p, f)| {
+            f.as_ref()?;
+            let axes = super::fit::pca_xy(p)?;
+            let major = trimmed_mid(p, axes.major, &mut scratch);
+            let minor = trimmed_mid(p, axes.minor, &mut scratch);
+            Some([
+                major * axes.major[0] + minor * axes.minor[0],
+                major * axes.major[1] + minor * axes.minor[1],
+            ])
+        })
+        .collect()
 }
 
 /// Height tolerance of a peer, as a share of the object's height (loads of

@@ -331,6 +331,10 @@ pub struct Grasp {
     /// Dig: estimated material in the bite, m³.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub bite_volume_m3: Option<f64>,
+    /// Pick: the estimated centre of the whole load (world xy at its top),
+    /// which the jaws need not share: a screwdriver is held by its handle.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub object_centre: Option<[f64; 3]>,
     /// The evidence behind `confidence`, for calibration; not on the wire.
     #[serde(skip)]
     pub features: GraspFeatures,
@@ -555,6 +559,7 @@ pub(crate) fn top_down_grasp(
         object_id,
         pixel,
         bite_volume_m3,
+        object_centre: None,
         features,
     }
 }
@@ -576,23 +581,27 @@ pub(crate) fn top_down_grasp(
 /// 64), so a view without a workspace keeps its positions.
 pub const PREDICTED_HEIGHT_LIFT: f64 = 1.5;
 
-/// Moves `pick` along the camera ray through its top (its height above
-/// `floor`) to `lift` times that height above the floor; z and every other
-/// field stay. Picks only: a dig's height is the material's level, not a top.
+/// Moves `pick` (and its load's centre) along the camera ray through its top
+/// (its height above `floor`) to `lift` times that height above the floor;
+/// z and every other field stay. Picks only: a dig's height is the
+/// material's level, not a top.
 fn lift_along_ray(pick: &mut Grasp, camera: &CameraModel, floor: &fit::PlaneFit, lift: f64) {
     let c = camera.centre();
-    let (x, y) = (pick.position[0], pick.position[1]);
-    let floor_z = floor.z_at(x, y);
-    let (top, wanted) = (
-        floor_z + pick.features.height,
-        floor_z + lift * pick.features.height,
-    );
-    let dz = top - c.z;
-    // A top seen from above, lifted to a height still below the camera.
-    if dz < -1e-6 && wanted < c.z {
-        let t = (wanted - c.z) / dz;
-        pick.position[0] = c.x + t * (x - c.x);
-        pick.position[1] = c.y + t * (y - c.y);
+    let height = pick.features.height;
+    let lift_xy = |p: &mut [f64; 3]| {
+        let floor_z = floor.z_at(p[0], p[1]);
+        let (top, wanted) = (floor_z + height, floor_z + lift * height);
+        let dz = top - c.z;
+        // A top seen from above, lifted to a height still below the camera.
+        if dz < -1e-6 && wanted < c.z {
+            let t = (wanted - c.z) / dz;
+            p[0] = c.x + t * (p[0] - c.x);
+            p[1] = c.y + t * (p[1] - c.y);
+        }
+    };
+    lift_xy(&mut pick.position);
+    if let Some(centre) = &mut pick.object_centre {
+        lift_xy(centre);
     }
 }
 
