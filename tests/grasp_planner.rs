@@ -94,6 +94,7 @@ fn hold_gripper() -> GripperSpec {
         finger_depth: 0.5,
         jaw_thickness: 0.15,
         kind: GripperKind::Unspecified,
+        capacity_m3: None,
     }
 }
 
@@ -113,6 +114,7 @@ fn bench_gripper(finger_depth: f64) -> GripperSpec {
         finger_depth,
         jaw_thickness: 0.008,
         kind: GripperKind::Unspecified,
+        capacity_m3: None,
     }
 }
 
@@ -622,6 +624,7 @@ fn a_lying_coil_gets_an_opening_past_its_diameter() {
         finger_depth: 0.3,
         jaw_thickness: 0.15,
         kind: GripperKind::Unspecified,
+        capacity_m3: None,
     };
     let out = plan_simple(&depth, &cam, &g, None, 0.0);
     let best = top_grasp(&out);
@@ -867,6 +870,7 @@ fn clamshell_grab(kind: GripperKind) -> GripperSpec {
         finger_depth: 1.0,
         jaw_thickness: 0.3,
         kind,
+        capacity_m3: None,
     }
 }
 
@@ -1291,6 +1295,12 @@ fn gripper_json_defaults_jaw_thickness_and_kind() {
     .unwrap();
     assert_eq!(g.jaw_thickness, 0.1);
     assert_eq!(g.kind, GripperKind::Tongs);
+    assert_eq!(g.capacity_m3, None);
+    let g: GripperSpec = serde_json::from_str(
+        r#"{"max_opening": 5.0, "jaw_width": 2.5, "finger_depth": 1.0, "capacity_m3": 12.5}"#,
+    )
+    .unwrap();
+    assert_eq!(g.capacity_m3, Some(12.5));
     // Every wire name parses, to the kind it names.
     for name in GripperKind::NAMES {
         let k = GripperKind::parse(name).unwrap();

@@ -486,6 +486,10 @@ async fn bad_inputs_get_invalid_argument_naming_the_field() {
             Box::new(|v| v["gripper"]["kind"] = "forklift".into()),
         ),
         (
+            "gripper.capacity_m3",
+            Box::new(|v| v["gripper"]["capacity_m3"] = (-2.0).into()),
+        ),
+        (
             "workspace",
             Box::new(|v| {
                 v["gripper"]["kind"] = "clamshell_grab".into();
@@ -589,6 +593,10 @@ async fn bad_inputs_get_invalid_argument_naming_the_field() {
         (
             "gripper.kind",
             Box::new(|r| r.gripper.as_mut().unwrap().kind = "forklift".into()),
+        ),
+        (
+            "gripper.capacity_m3",
+            Box::new(|r| r.gripper.as_mut().unwrap().capacity_m3 = Some(0.0)),
         ),
         (
             "workspace",

@@ -106,6 +106,7 @@ pub fn raw_request(
                     ),
                 )
             })?,
+            capacity_m3: g.capacity_m3,
         }),
         None => None,
     };

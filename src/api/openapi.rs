@@ -108,6 +108,7 @@ pub fn document() -> Value {
                             "properties": {
                                 "max_opening": {"type": "number"}, "jaw_width": {"type": "number"},
                                 "finger_depth": {"type": "number"}, "jaw_thickness": {"type": "number"},
+                                "capacity_m3": described(json!({"type": "number", "exclusiveMinimum": 0}), "A grab's rated capacity, m³: bites expected to take less than half of it rank below those that fill it"),
                                 "kind": {"type": "string", "enum": GripperKind::NAMES,
                                          "description": "clamshell_grab digs bulk only; two_jaw_grab, tongs and parallel_jaw pick unit loads only; unspecified (the default) lets the scene decide"}
                             }

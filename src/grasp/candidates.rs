@@ -657,6 +657,7 @@ fn evaluate(
         width_excess: shape.width_excess,
         fill_ratio: 0.0,
         height_rank: 0.0,
+        capacity_fill: 0.0,
         peer_area_ratio,
     };
     let confidence = pick_confidence(&features);

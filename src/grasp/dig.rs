@@ -501,6 +501,7 @@ fn bite(ctx: &Context, centre: [f64; 2], level: f64, range: (f64, f64), id: u32)
         } else {
             1.0
         },
+        capacity_fill: g.capacity_m3.map_or(0.0, |c| volume / (0.5 * c)),
         ..Default::default()
     };
     let confidence = dig_confidence(&features);

@@ -144,6 +144,10 @@ pub struct GripperSpec {
     /// What the tool is for, if the client says (see [`GripperKind`]).
     #[serde(default)]
     pub kind: GripperKind,
+    /// A grab's rated capacity, m³, if the client says: a bite the planner
+    /// expects to take less than half of it ranks below those that fill it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub capacity_m3: Option<f64>,
 }
 
 /// The wire form, where `jaw_thickness` may be missing (CONTRACT.md's example omits it).
@@ -161,6 +165,9 @@ struct GripperWire {
     /// Optional on the wire; unspecified when missing.
     #[serde(default)]
     kind: GripperKind,
+    /// As [`GripperSpec::capacity_m3`].
+    #[serde(default)]
+    capacity_m3: Option<f64>,
 }
 
 impl From<GripperWire> for GripperSpec {
@@ -173,6 +180,7 @@ impl From<GripperWire> for GripperSpec {
                 .jaw_thickness
                 .unwrap_or(GripperSpec::DEFAULT_THICKNESS_RATIO * w.jaw_width),
             kind: w.kind,
+            capacity_m3: w.capacity_m3,
         }
     }
 }
@@ -191,6 +199,7 @@ impl GripperSpec {
             finger_depth,
             jaw_thickness: Self::DEFAULT_THICKNESS_RATIO * jaw_width,
             kind: GripperKind::Unspecified,
+            capacity_m3: None,
         }
     }
 
@@ -202,6 +211,7 @@ impl GripperSpec {
             && pos(self.finger_depth)
             && self.jaw_thickness.is_finite()
             && (0.0..1e3).contains(&self.jaw_thickness)
+            && self.capacity_m3.is_none_or(|c| c.is_finite() && c > 0.0)
     }
 }
 
@@ -216,6 +226,7 @@ impl From<&crate::sim::scene::Gripper> for GripperSpec {
                 .unwrap_or(Self::DEFAULT_THICKNESS_RATIO * g.jaw_width),
             // The simulator writes the same names; an unknown one says nothing.
             kind: GripperKind::parse(&g.kind).unwrap_or_default(),
+            capacity_m3: g.capacity_m3,
         }
     }
 }

@@ -54,6 +54,11 @@ pub struct GraspFeatures {
     pub fill_ratio: f64,
     /// Dig: height of the bite surface within the reachable material, 0 = lowest, 1 = highest.
     pub height_rank: f64,
+    /// Dig: the estimated bite over half the grab's rated capacity, when the
+    /// request gives one (0 without): below 1 the bite is expected to take
+    /// less than half a grab.
+    #[serde(default)]
+    pub capacity_fill: f64,
     /// Pick: the object's footprint over the median footprint of its peers
     /// (other fully seen top layers of about its height; 0 without peers).
     /// A hold is loaded with one lot, so a top layer twice its peers' size
@@ -138,8 +143,19 @@ pub fn dig_confidence(f: &GraspFeatures) -> f64 {
     } else {
         1.0
     };
-    (0.95 * rank * depth * fill * valid * unknown * clear * seen).clamp(0.0, 1.0)
+    let short = if f.capacity_fill > 0.0 && f.capacity_fill < 1.0 {
+        SHORT_BITE_FACTOR
+    } else {
+        1.0
+    };
+    (0.95 * rank * depth * fill * valid * unknown * clear * seen * short).clamp(0.0, 1.0)
 }
+
+/// Share of its confidence kept by a bite expected to take less than half
+/// the grab's rated capacity: it ranks below every bite expected to fill
+/// half a grab, unless those are far less certain. A bite under half a
+/// grab's capacity wastes a cycle of the crane (the eval's `bite` rule).
+const SHORT_BITE_FACTOR: f64 = 0.3;
 
 #[cfg(test)]
 mod tests {
@@ -220,5 +236,20 @@ mod tests {
         let half = dig_confidence(&bite(1.0, 1.0, 0.5));
         assert!((half - 0.5 * seen).abs() < 1e-9, "{half} vs {seen}");
         assert_eq!(dig_confidence(&bite(1.0, 1.0, 1.0)), 0.0);
+    }
+
+    #[test]
+    fn a_bite_short_of_half_the_rated_capacity_ranks_below_one_that_fills_it() {
+        // A crest bite fills 0.6 of the footprint, a lower one 1.0; the grab
+        // rates 2.4 m³ of a 2 m³ footprint, so the crest takes 1.2 m³, half.
+        let mut crest = bite(1.0, 0.6, 0.0);
+        let mut lower = bite(0.4, 1.0, 0.0);
+        assert!(dig_confidence(&crest) > dig_confidence(&lower));
+        crest.capacity_fill = 0.99;
+        lower.capacity_fill = 1.66;
+        assert!(dig_confidence(&crest) < dig_confidence(&lower));
+        // Without a capacity (0) nothing changes, and a full one loses nothing.
+        crest.capacity_fill = 1.0;
+        assert_eq!(dig_confidence(&crest), dig_confidence(&bite(1.0, 0.6, 0.0)));
     }
 }

@@ -149,6 +149,9 @@ fn gripper(g: &GripperSpec) -> Result<GripperSpec, ServiceError> {
             format!("must be >= 0, got {}", g.jaw_thickness),
         ));
     }
+    if let Some(c) = g.capacity_m3 {
+        positive("gripper.capacity_m3", c)?;
+    }
     Ok(*g)
 }
 

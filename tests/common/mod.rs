@@ -252,8 +252,9 @@ pub fn pb_request(f: &SimFrame, frame_id: &str, with_depth: bool) -> pb::PlanReq
             jaw_width: g.jaw_width,
             finger_depth: g.finger_depth,
             jaw_thickness: 0.0,
-            // The tool, as a crane controller names it.
+            // The tool, as a crane controller names and rates it.
             kind: g.kind.clone(),
+            capacity_m3: g.capacity_m3,
         }),
         // The hold, as the controller knows it (a grab's bites need it).
         workspace: f.frame.scene.structure.as_ref().map(|h| pb::Workspace {
