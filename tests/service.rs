@@ -33,6 +33,11 @@ async fn real_model_over_grpc_and_http() {
         assert!((0.0..=1.0).contains(&g.confidence));
         assert_eq!(g.position.len(), 3);
         assert_eq!(g.orientation.len(), 4);
+        // A pick names its load's centre; a dig its bite.
+        match g.kind.as_str() {
+            "pick" => assert_eq!(g.object_centre.len(), 3),
+            _ => assert!(g.object_centre.is_empty() && g.bite_volume_m3.is_some()),
+        }
     }
     // RGB only: predicted.
     let r = client
@@ -64,6 +69,16 @@ async fn real_model_over_grpc_and_http() {
     let plan: serde_json::Value = serde_json::from_slice(&body).unwrap();
     assert_eq!(plan["frame_id"], "h0");
     assert_eq!(plan["depth_source"], "fused");
+    let picks: Vec<_> = plan["grasps"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|g| g["kind"] == "pick")
+        .collect();
+    assert!(!picks.is_empty(), "{plan}");
+    for g in picks {
+        assert_eq!(g["object_centre"].as_array().map(Vec::len), Some(3), "{g}");
+    }
     for key in ["decode", "queue", "infer", "reconstruct", "plan", "total"] {
         assert!(plan["timings_ms"][key].is_number(), "timings_ms.{key}");
     }
@@ -145,6 +160,13 @@ async fn real_model_over_grpc_and_http() {
         "/openapi.json",
     ] {
         assert!(doc["paths"][path].is_object(), "openapi lacks {path}");
+    }
+    // Every field a served grasp carries is documented.
+    let documented = &doc["components"]["schemas"]["Grasp"]["properties"];
+    for g in plan["grasps"].as_array().unwrap() {
+        for key in g.as_object().unwrap().keys() {
+            assert!(documented[key].is_object(), "openapi's Grasp lacks {key}");
+        }
     }
     server.shutdown().await;
 }
