@@ -3,6 +3,7 @@
 use crate::config::{ServeArgs, ServeConfig};
 use crate::depth::{DepthBackend, OrtBackend, OrtConfig, Provider};
 use anyhow::{Context, Result};
+use std::io::Write;
 
 /// Loads `config.instances` ONNX Runtime sessions of the model.
 pub fn load_backends(config: &ServeConfig) -> Result<Vec<Box<dyn DepthBackend>>> {
@@ -64,17 +65,28 @@ pub fn run(args: ServeArgs) -> Result<()> {
         .await??;
         let model = backends[0].info().clone();
         tracing::info!(model = %model.summary(), "model loaded");
-        let server = crate::server::start(&config, backends, model).await?;
-        println!("http listening on {}", server.http_addr);
-        println!("grpc listening on {}", server.grpc_addr);
-        // SIGHUP reloads the model from the same paths; SIGTERM drains. A reload
-        // runs to its end (a second or two) before a SIGTERM during it is served.
+        // SIGHUP reloads the model from the same paths; SIGTERM drains. Both
+        // handlers are in place before the server reports ready: a signal sent
+        // the moment it is ready (an orchestrator's, a test's) would otherwise
+        // meet the default action and kill the process. A reload runs to its end
+        // (a second or two) before a SIGTERM during it is served.
         let mut reload = crate::server::ReloadSignal::new()?;
-        let shutdown = crate::server::shutdown_signal();
-        tokio::pin!(shutdown);
+        let mut shutdown = crate::server::ShutdownSignal::new()?;
+        let server = crate::server::start(&config, backends, model).await?;
+        // The addresses for whoever started the server (tests bind port 0).
+        // A closed stdout (the reader gone, a log pipe that exited) must not
+        // kill a serving process, as `println!` would by panicking on EPIPE.
+        let mut out = std::io::stdout().lock();
+        let printed = writeln!(out, "http listening on {}", server.http_addr)
+            .and_then(|()| writeln!(out, "grpc listening on {}", server.grpc_addr))
+            .and_then(|()| out.flush());
+        drop(out);
+        if let Err(e) = printed {
+            tracing::warn!(error = %e, "cannot print the listening addresses to stdout");
+        }
         loop {
             tokio::select! {
-                _ = &mut shutdown => break,
+                _ = shutdown.recv() => break,
                 _ = reload.recv() => {
                     let config = config.clone();
                     // Errors are logged and counted; the running model stays.
