@@ -130,7 +130,7 @@ pub fn document() -> Value {
                         "position": vec_n(3), "orientation": vec_n(4), "approach": vec_n(3), "closing_axis": vec_n(3),
                         "width": {"type": "number"}, "confidence": {"type": "number", "minimum": 0, "maximum": 1},
                         "object_id": {"type": "integer"}, "pixel": {"type": "array", "items": {"type": "integer"}},
-                        "bite_volume_m3": {"type": "number", "description": "Dig: estimated material in the bite, m³"},
+                        "bite_volume_m3": described(json!({"type": "number"}), "Dig: estimated material in the bite, m³"),
                         "object_centre": described(vec_n(3), "Pick: estimated centre of the whole load (world, at its top); the jaws' centre (position) need not share it")
                     }
                 },

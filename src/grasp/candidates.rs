@@ -277,7 +277,7 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
     let centres = if ctx.params.measured_heights {
         vec![None; objs.len()]
     } else {
-        footprint_centres(ctx, &fits)
+        footprint_centres(ctx)
     };
     let mut out = Vec::new();
     for (oi, obj) in objs.iter().enumerate() {
@@ -381,7 +381,7 @@ fn trimmed_mid(pts: &[[f64; 2]], dir: [f64; 2], scratch: &mut Vec<f64>) -> f64 {
 /// footprint whole. Measured heights show the top face, which an oblique view
 /// sees whole; the footprint there also holds the near side's wall and not
 /// the far one's, so with a sensor the jaws' centre is the load's.
-fn footprint_centres(ctx: &Context, fits: &[Option<ObjectFit>]) -> Vec<Option<[f64; 2]>> {
+fn footprint_centres(ctx: &Context) -> Vec<Option<[f64; 2]>> {
     let objs = &ctx.seg.objects;
     let mut owner = vec![NONE; ctx.hm.top.len()];
     for (oi, o) in objs.iter().enumerate() {
@@ -397,9 +397,7 @@ fn footprint_centres(ctx: &Context, fits: &[Option<ObjectFit>]) -> Vec<Option<[f
     }
     let mut scratch = Vec::new();
     pts.iter()
-        .zip(fits)
-        .map(|(p, f)| {
-            f.as_ref()?;
+        .map(|p| {
             let axes = super::fit::pca_xy(p)?;
             let major = trimmed_mid(p, axes.major, &mut scratch);
             let minor = trimmed_mid(p, axes.minor, &mut scratch);
