@@ -4,6 +4,11 @@ structure: tank top, walls, coaming) and frames by arrangement, for the exported
     PYTHONPATH=model .venv/bin/python -m quaydepth.breakdown [--model model/quaydepth.onnx] [--frames 500]
 
 Pixels are classed by the simulator's mask (mask.png ids -> scene.json objects; 0 is structure).
+
+It also measures what the grasp planner reads off the depth: each unit load's (or bench object's)
+top height over the reference plane, the 90th percentile of its pixels' heights in the world frame,
+predicted against true ("heights": per class, the median ratio and the mean |log ratio|). Pixel
+metrics hide this on the bench, where objects are a few % of the pixels.
 """
 from __future__ import annotations
 
@@ -30,6 +35,7 @@ def main(argv=None):
     kinds = ("heap", "unit", "structure")
     acc = {k: np.zeros(3) for k in kinds}  # pixels, outside delta1, sum of abs rel
     by_arr: dict[str, np.ndarray] = {}
+    heights: dict[str, list[float]] = {}
     n = min(a.frames, len(s))
     for i in range(n):
         d = s.meta["frames"][i]["dir"]
@@ -47,6 +53,8 @@ def main(argv=None):
         cls = {"heap": v & is_heap, "unit": v & (mask > 0) & ~is_heap, "structure": v & (mask == 0)}
         for k, m in cls.items():
             acc[k] += [m.sum(), (ratio[m] >= 1.25).sum(), rel[m].sum()]
+        for o, ratio_o in top_height_ratios(scene, mask, pred, gt):
+            heights.setdefault(o, []).append(ratio_o)
         arr = scene.get("arrangement", "?")
         by_arr.setdefault(arr, np.zeros(4))
         by_arr[arr] += [v.sum(), (ratio[v] >= 1.25).sum(), rel[v].sum(), 1]
@@ -55,10 +63,32 @@ def main(argv=None):
                           "outside_delta1": float(acc[k][1] / max(acc[k][0], 1)),
                           "abs_rel": float(acc[k][2] / max(acc[k][0], 1))} for k in kinds},
            "arrangements": {k: {"frames": int(x[3]), "outside_delta1": float(x[1] / max(x[0], 1)),
-                                "abs_rel_pooled": float(x[2] / max(x[0], 1))} for k, x in sorted(by_arr.items())}}
+                                "abs_rel_pooled": float(x[2] / max(x[0], 1))} for k, x in sorted(by_arr.items())},
+           "heights": {k: {"objects": len(v), "median_ratio": float(np.median(v)),
+                           "mean_abs_log_ratio": float(np.mean(np.abs(np.log(v))))}
+                       for k, v in sorted(heights.items())}}
     print(json.dumps(out, indent=1))
     if a.out:
         json.dump(out, open(a.out, "w"), indent=1)
+
+
+def top_height_ratios(scene: dict, mask: np.ndarray, pred: np.ndarray, gt: np.ndarray):
+    """(class, predicted / true top height) of every solid object with at least 5 valid pixels."""
+    cam = scene["camera"]
+    r = np.array(cam["camera_to_world"]["rotation"])
+    t = np.array(cam["camera_to_world"]["translation"])
+    v, u = np.mgrid[0:mask.shape[0], 0:mask.shape[1]]
+    dz = r[2, 0] * (u - cam["cx"]) / cam["fx"] + r[2, 1] * (v - cam["cy"]) / cam["fy"] + r[2, 2]
+    plane_z = scene["table_z"] if scene.get("table_z") is not None else scene["structure"]["floor_z"]
+    out = []
+    for o in scene["objects"]:
+        m = (mask == o["id"]) & (gt > 0)
+        if o["shape"] == "heap" or m.sum() < 5:
+            continue
+        true_top = np.percentile(t[2] + gt[m] * dz[m] - plane_z, 90)
+        pred_top = np.percentile(t[2] + pred[m] * dz[m] - plane_z, 90)
+        out.append((o["class"], float(np.clip(pred_top, 1e-3, None) / max(true_top, 1e-3))))
+    return out
 
 
 if __name__ == "__main__":

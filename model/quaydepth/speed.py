@@ -30,7 +30,7 @@ def time_steps(threads, arm, steps, batch=BATCH, crop=CROP, warmup=2):
     for i in range(warmup + steps):
         t = time.perf_counter()
         pred = m(rgb, pri)
-        rec = rec_loss(pred, gt)[0]
+        rec = rec_loss(pred, gt, pri)[0]
         if disc is not None:
             dr, df = disc(rgb, pri, gt), disc(rgb, pri, pred.detach())
             ld = F.binary_cross_entropy_with_logits(dr, torch.ones_like(dr)) + \

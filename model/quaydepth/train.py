@@ -4,7 +4,7 @@
     python -m quaydepth.train stage2 --arm cgan --init runs/stage1.pt --out runs/cgan.pt --steps 900 --threads 1
 
 Losses (all on valid pixels, gt depth > 0):
-* "L1" = mean |log depth_norm_pred - log depth_norm_gt| (= L1 on log metric depth, h cancels;
+* "L1" = weighted mean |log depth_norm_pred - log depth_norm_gt| (pixels off the prior weigh OBJECT_W; = L1 on log metric depth, h cancels;
   it approximates AbsRel, the metric we are judged by);
 * gradient matching (MiDaS-style) on the log-depth residual at scales 1, 1/2, 1/4, 1/8, weight 0.5;
 * rec = L1 + 0.5 * grad. Stage 1 minimises rec. Stage 2, arm "l1": 100 * rec;
@@ -30,13 +30,24 @@ LAMBDA_L1 = 100.0
 BATCH = 6            # per process
 CROP = (192, 256)    # random crops at full resolution (h, w)
 HOLD_FRAC = 0.7      # share of hold frames in a batch (bench is easy: the table is nearly the plane)
+# Pixels off the prior (cargo, bench objects; |log gt/prior| > OBJECT_TAU, 4.5 mm at 0.9 m) weigh
+# OBJECT_W times the rest in the L1 term. 1: model 2.1.0 was trained with equal weights. Trial
+# (15 Dec, full train_all.sh run with 4): the tops of test loads came out closer to the truth (mean
+# |log predicted/true top height| bench 0.78 -> 0.59, hold 1.04 -> 0.78 over 200 test frames each, `quaydepth.breakdown`),
+# but the structure's pixels got 3x as many outside delta1 (0.27 % -> 0.74 %, AbsRel 0.015 -> 0.023)
+# and the planner lost more on the floor than it won on the loads: hold rgb successes of 750
+# (seeds 11, 12; test + calibration) 413 -> 326, bench rgb of 810 (seeds 11-13) 474 -> 483.
+OBJECT_W = 1.0
+OBJECT_TAU = 0.005
 
 
-def rec_loss(pred, gt):
+def rec_loss(pred, gt, prior):
     valid = (gt > 0).float()
-    n = valid.sum().clamp_min(1.0)
-    r = (torch.log(pred.clamp_min(1e-6)) - torch.log(gt.clamp_min(1e-6))) * valid
-    l1 = r.abs().sum() / n
+    log_gt = torch.log(gt.clamp_min(1e-6))
+    r = (torch.log(pred.clamp_min(1e-6)) - log_gt) * valid
+    off_prior = ((log_gt - torch.log(prior.clamp_min(1e-6))).abs() > OBJECT_TAU).float()
+    w = valid * (1.0 + (OBJECT_W - 1.0) * off_prior)
+    l1 = (r.abs() * w).sum() / w.sum().clamp_min(1.0)
     g = 0.0
     for s in (1, 2, 4, 8):
         rs, vs = (r, valid) if s == 1 else (r[:, :, ::s, ::s], valid[:, :, ::s, ::s])
@@ -124,7 +135,7 @@ def stage1(a):
             g["lr"] = lr_at(step, a.steps, a.lr)
         rgb, pri, gt = to_t(*sample_batch(data, rng, a.batch, (a.crop_h, a.crop_w)))
         pred = model(rgb, pri)
-        loss, l1, gl = rec_loss(pred, gt)
+        loss, l1, gl = rec_loss(pred, gt, pri)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(net.parameters(), 2.0)
@@ -185,7 +196,7 @@ def stage2(a):
             g["lr"] = a.lr * lr_f
         rgb, pri, gt = to_t(*sample_batch(data, rng, a.batch, (a.crop_h, a.crop_w)))
         pred = model(rgb, pri)
-        rec, l1, gl = rec_loss(pred, gt)
+        rec, l1, gl = rec_loss(pred, gt, pri)
         adv_v = d_v = 0.0
         if disc is not None:
             for g in opt_d.param_groups:
