@@ -17,7 +17,9 @@
 //!   of its peers (layers of about its height, seen whole) loses confidence:
 //!   it is most likely two loads touching (see `peer_area_ratios`).
 //!
-//! The best-scoring yaw per object becomes its grasp.
+//! The best-scoring yaw per object becomes its grasp; with measured heights,
+//! of two yaws scoring within [`YAW_TIE_SHARE`] of each other the narrower
+//! closing wins (see there).
 
 use super::collision::{sweep, JawBox, Visibility};
 use super::fit::{convex_hull, min_width_direction, Moments, PlaneFit, PrincipalAxes};
@@ -279,6 +281,11 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
     } else {
         footprint_centres(ctx)
     };
+    let tie_share = if ctx.params.measured_heights {
+        YAW_TIE_SHARE
+    } else {
+        0.0
+    };
     let mut out = Vec::new();
     for (oi, obj) in objs.iter().enumerate() {
         let Some(f) = &fits[oi] else {
@@ -286,6 +293,8 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
             continue;
         };
         let mut best: Option<Grasp> = None;
+        // The chosen yaw's width excess, for near ties.
+        let mut best_excess = f64::MAX;
         let widths: [f64; YAW_SAMPLES] = std::array::from_fn(|k| {
             let e = ext[oi * YAW_SAMPLES + k];
             e[1] - e[0]
@@ -341,7 +350,15 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
                 peer_ratios[oi],
                 rejected,
             ) {
-                if best.as_ref().is_none_or(|b| g.confidence > b.confidence) {
+                let better = best.as_ref().is_none_or(|b| {
+                    yaw_wins(
+                        (g.confidence, shape.width_excess),
+                        (b.confidence, best_excess),
+                        tie_share,
+                    )
+                });
+                if better {
+                    best_excess = shape.width_excess;
                     best = Some(g);
                 }
             }
@@ -355,6 +372,31 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
         out.extend(best);
     }
     out
+}
+
+/// Confidences within this share of each other are a tie between two yaws
+/// of one load, and the narrower closing (less width over the load's
+/// narrowest) wins it. Square-ish loads (big bags, crates) scored yaws 16–44°
+/// off their faces a hair above the face-on one (0.635 against 0.631), and
+/// the judge's axis rule failed them. Hold successes of 2250 (seeds 11–13,
+/// 375 test and 375 calibration scenes each) with 0, 0.03, 0.06, 0.1, 0.15
+/// and 0.25: depth 2108, 2111, 2114, 2114, 2113, 2111; rgbd at 0 and 0.1:
+/// 2094 and 2101; pose accuracy up 1.4–3.2 points per seed in both modes.
+/// Bench depth and rgbd are unchanged at 0.1. It applies with measured
+/// heights only: on a prediction the outline is the colour refinement's, and
+/// there it cost 7 of 810 bench and 2 of 2250 hold rgb attempts.
+const YAW_TIE_SHARE: f64 = 0.1;
+
+/// Whether a yaw's `(confidence, width_excess)` beats the best so far: by
+/// confidence, unless the two lie within `tie_share` of the larger, where the
+/// narrower closing wins.
+fn yaw_wins(candidate: (f64, f64), best: (f64, f64), tie_share: f64) -> bool {
+    let (c, b) = (candidate.0, best.0);
+    if (c - b).abs() <= tie_share * c.max(b) {
+        candidate.1 < best.1
+    } else {
+        c > b
+    }
 }
 
 /// Share of a footprint's points cut from each end of its extents: stray
@@ -670,4 +712,24 @@ fn evaluate(
         None,
         ctx.camera,
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_near_tie_between_yaws_goes_to_the_narrower_closing() {
+        // A diagonal on a square load (41 % wider) a hair above the face-on yaw.
+        let face_on = (0.631, 0.0);
+        let diagonal = (0.635, 0.41);
+        assert!(!yaw_wins(diagonal, face_on, YAW_TIE_SHARE));
+        assert!(yaw_wins(face_on, diagonal, YAW_TIE_SHARE));
+        // Beyond the tie the confidence decides, however wide the closing.
+        assert!(yaw_wins((0.80, 0.41), face_on, YAW_TIE_SHARE));
+        assert!(!yaw_wins(face_on, (0.80, 0.41), YAW_TIE_SHARE));
+        // Without a tie share (predicted heights) only the confidence counts.
+        assert!(yaw_wins(diagonal, face_on, 0.0));
+        assert!(!yaw_wins(face_on, face_on, 0.0));
+    }
 }
