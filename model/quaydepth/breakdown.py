@@ -21,6 +21,7 @@ from PIL import Image
 
 from .data import Split
 from .export import ort_session
+from .geometry import camera_height, ray_dz
 
 
 def main(argv=None):
@@ -74,19 +75,15 @@ def main(argv=None):
 
 def top_height_ratios(scene: dict, mask: np.ndarray, pred: np.ndarray, gt: np.ndarray):
     """(class, predicted / true top height) of every solid object with at least 5 valid pixels."""
-    cam = scene["camera"]
-    r = np.array(cam["camera_to_world"]["rotation"])
-    t = np.array(cam["camera_to_world"]["translation"])
-    v, u = np.mgrid[0:mask.shape[0], 0:mask.shape[1]]
-    dz = r[2, 0] * (u - cam["cx"]) / cam["fx"] + r[2, 1] * (v - cam["cy"]) / cam["fy"] + r[2, 2]
-    plane_z = scene["table_z"] if scene.get("table_z") is not None else scene["structure"]["floor_z"]
+    dz = ray_dz(scene["camera"], mask.shape[1], mask.shape[0])
+    h = camera_height(scene)
     out = []
     for o in scene["objects"]:
         m = (mask == o["id"]) & (gt > 0)
         if o["shape"] == "heap" or m.sum() < 5:
             continue
-        true_top = np.percentile(t[2] + gt[m] * dz[m] - plane_z, 90)
-        pred_top = np.percentile(t[2] + pred[m] * dz[m] - plane_z, 90)
+        true_top = np.percentile(h + gt[m] * dz[m], 90)
+        pred_top = np.percentile(h + pred[m] * dz[m], 90)
         out.append((o["class"], float(np.clip(pred_top, 1e-3, None) / max(true_top, 1e-3))))
     return out
 

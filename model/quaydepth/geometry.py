@@ -43,13 +43,18 @@ def camera_height(scene: dict) -> float:
     return float(scene["camera"]["camera_to_world"]["translation"][2]) - plane_z(scene)
 
 
-def plane_prior(camera: dict, width: int = W, height: int = H) -> np.ndarray:
-    """The plane prior [height, width] float32, exactly as the service computes it."""
+def ray_dz(camera: dict, width: int = W, height: int = H) -> np.ndarray:
+    """World z change per metre of optical-axis depth, per pixel [height, width] float64:
+    a point at depth Z through the pixel lies at z = t.z + Z * dz."""
     fx, fy, cx, cy = (float(camera[k]) for k in ("fx", "fy", "cx", "cy"))
     r = np.asarray(camera["camera_to_world"]["rotation"], dtype=np.float64)
     u = np.arange(width, dtype=np.float64)[None, :]
     v = np.arange(height, dtype=np.float64)[:, None]
     dx = (u - cx) / fx
     dy = (v - cy) / fy
-    dz = r[2][0] * dx + r[2][1] * dy + r[2][2]
-    return (-1.0 / np.minimum(dz, DZ_CLAMP)).astype(np.float32)
+    return r[2][0] * dx + r[2][1] * dy + r[2][2]
+
+
+def plane_prior(camera: dict, width: int = W, height: int = H) -> np.ndarray:
+    """The plane prior [height, width] float32, exactly as the service computes it."""
+    return (-1.0 / np.minimum(ray_dz(camera, width, height), DZ_CLAMP)).astype(np.float32)

@@ -276,15 +276,10 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
         Some(_) => peer_area_ratios(objs, &fits, ctx.params.sigma),
         None => vec![0.0; objs.len()],
     };
-    let centres = if ctx.params.measured_heights {
-        vec![None; objs.len()]
+    let (centres, tie_share) = if ctx.params.measured_heights {
+        (vec![None; objs.len()], YAW_TIE_SHARE)
     } else {
-        footprint_centres(ctx)
-    };
-    let tie_share = if ctx.params.measured_heights {
-        YAW_TIE_SHARE
-    } else {
-        0.0
+        (footprint_centres(ctx), 0.0)
     };
     let mut out = Vec::new();
     for (oi, obj) in objs.iter().enumerate() {
