@@ -18,6 +18,7 @@ pub const REJECTED: &str = "quaygrasp_rejected_total";
 pub const READY: &str = "quaygrasp_ready";
 pub const PRIOR_CACHE: &str = "quaygrasp_prior_cache_total";
 pub const MODEL_RELOADS: &str = "quaygrasp_model_reloads_total";
+pub const FUSIONS: &str = "quaygrasp_fusions_total";
 
 static PROMETHEUS: OnceLock<PrometheusHandle> = OnceLock::new();
 
@@ -91,6 +92,12 @@ fn describe() {
         MODEL_RELOADS,
         "Model reloads (SIGHUP), by result (ok: swapped in; error: the running model kept)."
     );
+    metrics::describe_counter!(
+        FUSIONS,
+        "RGB + sensor frames, by result (filled: the prediction filled the sensor's holes; \
+         sensor_only: it disagreed with the sensor, the holes stayed unknown). A rising \
+         sensor_only share means the camera's scenes have drifted from the model's."
+    );
 }
 
 pub fn queue_depth(n: usize) {
@@ -136,6 +143,11 @@ pub fn grasps(confidences: impl Iterator<Item = f64>) {
 
 pub fn model_reload(ok: bool) {
     metrics::counter!(MODEL_RELOADS, "result" => if ok { "ok" } else { "error" }).increment(1);
+}
+
+pub fn fusion(filled: bool) {
+    let result = if filled { "filled" } else { "sensor_only" };
+    metrics::counter!(FUSIONS, "result" => result).increment(1);
 }
 
 pub fn ready(is_ready: bool) {

@@ -6,6 +6,7 @@ mod common;
 
 use common::*;
 use quaygrasp::api::pb;
+use quaygrasp::grasp::Workspace;
 use quaygrasp::sim::Scenario;
 use std::sync::atomic::Ordering;
 use std::time::Duration;
@@ -14,7 +15,9 @@ use tonic::Code;
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn real_model_over_grpc_and_http() {
     let server = model_server(test_config()).await;
-    let frames: Vec<SimFrame> = (0..3).map(|i| sim_frame(Scenario::Hold, 501, i)).collect();
+    // Frames whose prediction the sensor confirms (seed 501's first two misfit
+    // it by 6.8 and 4.0 %: their fused replies fill nothing and say `sensor`).
+    let frames: Vec<SimFrame> = (2..5).map(|i| sim_frame(Scenario::Hold, 501, i)).collect();
     let mut client = grpc_client(server.grpc_addr).await;
 
     // Unary, RGB + sensor depth: fused.
@@ -25,6 +28,11 @@ async fn real_model_over_grpc_and_http() {
         .into_inner();
     assert_eq!(r.frame_id, "f0");
     assert_eq!(r.depth_source, "fused");
+    let a = r
+        .alignment
+        .as_ref()
+        .expect("fused replies report the alignment");
+    assert!(a.filled_holes && a.residual < 0.03, "{a:?}");
     assert_eq!(r.frame, "world");
     assert_eq!(r.model.as_ref().unwrap().name, server.engine.model().name);
     let t = r.timings_ms.unwrap();
@@ -86,6 +94,10 @@ async fn real_model_over_grpc_and_http() {
     // HTTP multipart with image files.
     let mut req = json_request(&frames[0], "m0", false);
     req["rgb"]["data"] = serde_json::Value::Null;
+    // With its hold, the network gets the hold's structure as its prior: with
+    // the plane alone it misfits this frame's sensor by 8.9 % and fills nothing.
+    let hold = frames[0].frame.scene.structure.as_ref().unwrap();
+    req["workspace"] = serde_json::to_value(Workspace::from(hold)).unwrap();
     let boundary = "qgboundary";
     let mut mp = Vec::new();
     let part = |mp: &mut Vec<u8>, name: &str, ctype: &str, data: &[u8]| {
@@ -145,6 +157,7 @@ async fn real_model_over_grpc_and_http() {
         "quaygrasp_model_inferences_total",
         "quaygrasp_stage_duration_seconds_bucket",
         "quaygrasp_queue_depth",
+        "quaygrasp_fusions_total",
     ] {
         assert!(text.contains(name), "metrics lack {name}");
     }
@@ -161,7 +174,11 @@ async fn real_model_over_grpc_and_http() {
     ] {
         assert!(doc["paths"][path].is_object(), "openapi lacks {path}");
     }
-    // Every field a served grasp carries is documented.
+    // Every field a served plan and grasp carries is documented.
+    let documented = &doc["components"]["schemas"]["Plan"]["properties"];
+    for key in plan.as_object().unwrap().keys() {
+        assert!(documented[key].is_object(), "openapi's Plan lacks {key}");
+    }
     let documented = &doc["components"]["schemas"]["Grasp"]["properties"];
     for g in plan["grasps"].as_array().unwrap() {
         for key in g.as_object().unwrap().keys() {

@@ -164,6 +164,13 @@ pub fn response(p: PlanResponse) -> pb::PlanResponse {
             total: p.timings_ms.total,
         }),
         frame: p.frame.into(),
+        alignment: p.alignment.map(|a| pb::Alignment {
+            scale: a.scale,
+            shift: a.shift,
+            inlier_share: a.inlier_share,
+            residual: a.residual,
+            filled_holes: a.filled_holes,
+        }),
     }
 }
 

@@ -144,7 +144,12 @@ pub fn document() -> Value {
                         "timings_ms": {"type": "object", "properties": {
                             "decode": {"type": "number"}, "queue": {"type": "number"}, "infer": {"type": "number"},
                             "reconstruct": {"type": "number"}, "plan": {"type": "number"}, "total": {"type": "number"}}},
-                        "frame": {"type": "string", "enum": ["world"]}
+                        "frame": {"type": "string", "enum": ["world"]},
+                        "alignment": described(json!({"type": "object", "properties": {
+                            "scale": {"type": "number"}, "shift": {"type": "number"}, "inlier_share": {"type": "number"},
+                            "residual": described(json!({"type": "number"}), "Median |z_sensor − aligned prediction| / z_sensor where both exist"),
+                            "filled_holes": described(json!({"type": "boolean"}), "False when the residual exceeded the fill limit: the sensor's holes stayed unknown and depth_source is sensor")}}),
+                            "RGB + sensor requests: how the prediction was aligned to the sensor (z_sensor ≈ scale · z_predicted + shift)")
                     }
                 },
                 "Error": {

@@ -11,6 +11,10 @@ pub struct Alignment {
     pub pairs: usize,
     /// Share of those pairs the robust fit kept as inliers.
     pub inlier_share: f64,
+    /// Median of |z_sensor − (scale · z_predicted + shift)| / z_sensor over
+    /// the pairs: how well the prediction's shape matches what the sensor
+    /// measured (the inlier share cannot say: its cut-off scales with the misfit).
+    pub residual: f64,
 }
 
 /// A fused depth map and which of its pixels the sensor measured.
@@ -21,7 +25,25 @@ pub struct Fused {
     /// True where the value is the sensor's own measurement.
     pub measured: Vec<bool>,
     pub alignment: Alignment,
+    /// Whether the prediction filled the sensor's holes; false when it
+    /// disagrees with the sensor by more than [`MAX_FILL_RESIDUAL`] (the holes
+    /// then stay unknown, as with the sensor alone).
+    pub filled: bool,
 }
+
+/// The prediction fills holes only where its aligned shape matches the
+/// sensor's to within this median relative residual: a prediction that far
+/// off the pixels the sensor measured is not describing this scene, and in
+/// the holes it invents loads. On the real RealSense frames of an empty ARC
+/// tote in tests/realdata.rs (the network knows simulated holds and benches)
+/// the residuals are 5.8 % and 7.6 %, and without this limit the second
+/// tote's filled wall shadows gave 2 grasps, the first at confidence 0.25,
+/// higher than any grasp on the real objects. Simulated frames sit far
+/// below: over the 750 hold rgbd frames of seed 11 (both splits) the
+/// median is 0.26 % and 99 % are under 6.9 %, and the bench's 270 are all
+/// under 1.7 %. Hold and bench rgbd successes, seeds 11–13 (2250 and 810
+/// attempts), are the same with and without it: 2101 and 711.
+pub const MAX_FILL_RESIDUAL: f64 = 0.03;
 
 /// Fewer valid pairs than this and the prediction is used unaligned.
 const MIN_PAIRS: usize = 64;
@@ -56,6 +78,7 @@ pub fn fit_scale_shift(sensor: &[f32], predicted: &[f32]) -> Alignment {
             shift: 0.0,
             pairs: pairs.len(),
             inlier_share: 0.0,
+            residual: f64::NAN,
         };
     }
     let mut ratios: Vec<f64> = pairs.iter().map(|(p, s)| s / p).collect();
@@ -94,11 +117,16 @@ pub fn fit_scale_shift(sensor: &[f32], predicted: &[f32]) -> Alignment {
             break;
         }
     }
+    let mut relative: Vec<f64> = pairs
+        .iter()
+        .map(|(p, s)| (s - (a * p + b)).abs() / s)
+        .collect();
     Alignment {
         scale: a,
         shift: b,
         pairs: pairs.len(),
         inlier_share: inliers as f64 / pairs.len() as f64,
+        residual: median(&mut relative),
     }
 }
 
@@ -184,9 +212,21 @@ fn local_offsets(sensor: &[f32], aligned: &[f32], width: usize, height: usize) -
 }
 
 /// Sensor where valid; in the holes, the prediction aligned to the sensor
-/// globally (scale/shift), then locally (per-tile bias from the sensor around).
+/// globally (scale/shift), then locally (per-tile bias from the sensor
+/// around), unless it misfits the sensor by more than [`MAX_FILL_RESIDUAL`].
 pub fn fuse(sensor: &[f32], predicted: &[f32], width: u32, height: u32) -> Fused {
     let alignment = fit_scale_shift(sensor, predicted);
+    if alignment.residual > MAX_FILL_RESIDUAL {
+        return Fused {
+            depth: sensor
+                .iter()
+                .map(|&s| if valid(s) { s } else { 0.0 })
+                .collect(),
+            measured: sensor.iter().map(|&s| valid(s)).collect(),
+            alignment,
+            filled: false,
+        };
+    }
     let (a, b) = (alignment.scale as f32, alignment.shift as f32);
     let aligned: Vec<f32> = predicted
         .iter()
@@ -222,6 +262,7 @@ pub fn fuse(sensor: &[f32], predicted: &[f32], width: u32, height: u32) -> Fused
         depth,
         measured,
         alignment,
+        filled: true,
     }
 }
 
@@ -350,6 +391,42 @@ mod tests {
             "{} vs {}",
             f.depth[hole],
             truth[hole]
+        );
+    }
+
+    /// A prediction of another scene (a floor sloping across the columns,
+    /// where the sensor sees one sloping down the rows) cannot be aligned to
+    /// it; its holes stay unknown. An agreeing prediction fills them.
+    #[test]
+    fn a_prediction_that_misfits_the_sensor_fills_no_holes() {
+        let (w, h) = (64usize, 48usize);
+        let floor = |k: usize| 2.0 + 0.02 * (k / w) as f32;
+        let mut sensor: Vec<f32> = (0..w * h).map(floor).collect();
+        for y in 10..20 {
+            for x in 40..50 {
+                sensor[y * w + x] = 0.0;
+            }
+        }
+        let elsewhere: Vec<f32> = (0..w * h).map(|k| 2.0 + 0.02 * (k % w) as f32).collect();
+        let f = fuse(&sensor, &elsewhere, w as u32, h as u32);
+        assert!(
+            f.alignment.residual > MAX_FILL_RESIDUAL,
+            "{:?}",
+            f.alignment
+        );
+        assert!(!f.filled);
+        for ((&s, &z), &m) in sensor.iter().zip(&f.depth).zip(&f.measured) {
+            assert_eq!(m, s > 0.0);
+            assert_eq!(z, s);
+        }
+        let agreeing: Vec<f32> = (0..w * h).map(floor).collect();
+        let f = fuse(&sensor, &agreeing, w as u32, h as u32);
+        assert!(f.filled && f.alignment.residual < 1e-3, "{:?}", f.alignment);
+        let hole = 15 * w + 45;
+        assert!(
+            (f.depth[hole] - floor(hole)).abs() < 1e-3,
+            "{}",
+            f.depth[hole]
         );
     }
 

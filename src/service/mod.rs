@@ -84,6 +84,11 @@ pub struct AlignmentReport {
     pub scale: f64,
     pub shift: f64,
     pub inlier_share: f64,
+    /// Median relative misfit of the aligned prediction on the measured pixels.
+    pub residual: f64,
+    /// False when the misfit exceeded [`fusion::MAX_FILL_RESIDUAL`]: the holes
+    /// stayed unknown and `depth_source` says `sensor`.
+    pub filled_holes: bool,
 }
 
 /// Server-side limits and defaults for plan requests.
@@ -466,8 +471,20 @@ pub fn reconstruct_and_plan(
                 scale: f.alignment.scale,
                 shift: f.alignment.shift,
                 inlier_share: f.alignment.inlier_share,
+                residual: f.alignment.residual,
+                filled_holes: f.filled,
             };
-            (f.depth, Some(f.measured), DepthSource::Fused, Some(a))
+            telemetry::fusion(f.filled);
+            let source = if f.filled {
+                DepthSource::Fused
+            } else {
+                tracing::debug!(
+                    residual = f.alignment.residual,
+                    "the prediction disagrees with the sensor: its holes stay unknown"
+                );
+                DepthSource::Sensor
+            };
+            (f.depth, Some(f.measured), source, Some(a))
         }
         (Some(s), None) => {
             let measured = s.data.iter().map(|&z| z > 0.0).collect();
