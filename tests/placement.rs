@@ -5,13 +5,11 @@
 mod common;
 
 use common::judge::on_real_object;
-use quaygrasp::batcher::{BatchConfig, Batcher};
 use quaygrasp::eval::has_reachable_load;
 use quaygrasp::frame::EncodedImage;
 use quaygrasp::grasp::{GripperSpec, Workspace};
-use quaygrasp::service::{Engine, EngineConfig, RawCamera, RawPlanRequest};
+use quaygrasp::service::{RawCamera, RawPlanRequest};
 use quaygrasp::sim::{self, Scenario, SceneSpec};
-use std::sync::Arc;
 use std::time::Duration;
 
 fn frames() -> Vec<sim::Frame> {
@@ -69,27 +67,7 @@ fn request(f: &sim::Frame, with_rgb: bool, with_depth: bool) -> RawPlanRequest {
 
 /// Share of reachable frames whose top grasp lies on a real object.
 async fn placement_rate(with_rgb: bool, with_depth: bool, label: &str) -> f64 {
-    let mut config = common::test_config();
-    config.model = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("model/quaydepth.onnx");
-    let backends = quaygrasp::cli::serve::load_backends(&config)
-        .expect("ONNX Runtime and the committed model");
-    let model = backends[0].info().clone();
-    let batcher = Batcher::start(
-        BatchConfig {
-            max_batch_size: 4,
-            max_queue_delay: Duration::from_millis(2),
-            max_queue_size: 64,
-        },
-        backends,
-    );
-    let engine = Arc::new(Engine::new(
-        EngineConfig {
-            max_timeout: Duration::from_secs(60),
-            ..Default::default()
-        },
-        batcher,
-        model,
-    ));
+    let engine = common::model_engine();
     let (mut hits, mut judged) = (0, 0);
     for f in frames().iter().filter(|f| has_reachable_load(&f.scene)) {
         let deadline = tokio::time::Instant::now() + Duration::from_secs(60);

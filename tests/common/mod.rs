@@ -49,6 +49,34 @@ pub fn plane_info() -> ModelInfo {
     }
 }
 
+/// The service's engine over the committed depth model (no listeners), as
+/// the acceptance tests that plan many frames use it.
+pub fn model_engine() -> Arc<quaygrasp::service::Engine> {
+    use quaygrasp::batcher::{BatchConfig, Batcher};
+    use quaygrasp::service::{Engine, EngineConfig};
+    let mut config = test_config();
+    config.model = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("model/quaydepth.onnx");
+    let backends = quaygrasp::cli::serve::load_backends(&config)
+        .expect("ONNX Runtime and the committed model");
+    let model = backends[0].info().clone();
+    let batcher = Batcher::start(
+        BatchConfig {
+            max_batch_size: 4,
+            max_queue_delay: Duration::from_millis(2),
+            max_queue_size: 64,
+        },
+        backends,
+    );
+    Arc::new(Engine::new(
+        EngineConfig {
+            max_timeout: Duration::from_secs(60),
+            ..Default::default()
+        },
+        batcher,
+        model,
+    ))
+}
+
 pub fn test_config() -> ServeConfig {
     ServeConfig {
         http_addr: "127.0.0.1:0".parse().unwrap(),
