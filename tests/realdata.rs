@@ -340,7 +340,7 @@ async fn an_empty_tote_gives_no_grasps_from_the_sensor_or_fused() {
         assert_eq!(sensor.depth_source, DepthSource::Sensor);
         assert!(sensor.grasps.is_empty(), "camera {i}: {:?}", sensor.grasps);
         // The network knows simulated holds and benches, not this tote: its
-        // aligned shape misses the sensor's by 5.8 and 7.6 %, and filled
+        // aligned shape misses the sensor's by 5.8 and 7.5 %, and filled
         // into camera 1's wall shadows it made two loads of them (see
         // fusion::MAX_FILL_RESIDUAL). The holes stay unknown.
         let fused = plan(&engine, s.request(i, "background", true, true)).await;
@@ -366,11 +366,13 @@ async fn the_top_grasp_lies_on_an_object_in_the_tote() {
             let (share, measured) = s.foreground_share(top);
             eprintln!(
                 "camera {i}, {label}: top grasp at {:?}, width {:.3}, confidence {:.3}; \
-                 {measured} pixels measured around it, {:.0} % nearer than the empty tote",
+                 {measured} pixels measured around it, {:.0} % nearer than the empty tote; \
+                 alignment {:?}",
                 top.position,
                 top.width,
                 top.confidence,
-                100.0 * share
+                100.0 * share,
+                p.alignment
             );
             // A quarter: camera 1's top grasp closes on one of the whisk's
             // wires, with the tote's floor seen between them.

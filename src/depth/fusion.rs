@@ -36,7 +36,7 @@ pub struct Fused {
 /// off the pixels the sensor measured is not describing this scene, and in
 /// the holes it invents loads. On the real RealSense frames of an empty ARC
 /// tote in tests/realdata.rs (the network knows simulated holds and benches)
-/// the residuals are 5.8 % and 7.6 %, and without this limit the second
+/// the residuals are 5.8 % and 7.5 %, and without this limit the second
 /// tote's filled wall shadows gave 2 grasps, the first at confidence 0.25,
 /// higher than any grasp on the real objects. Simulated frames sit far
 /// below: over the 750 hold rgbd frames of seed 11 (both splits) the
