@@ -20,6 +20,10 @@ pub struct PlanArgs {
     /// Sensor depth: 16-bit PNG in millimetres (fused with the prediction when --rgb is given).
     #[arg(long)]
     depth: Option<PathBuf>,
+    /// Metres per count of the --depth PNG, for sensors that do not write millimetres
+    /// (the ARC frames in tests/fixtures/realdata: 0.0001).
+    #[arg(long, default_value_t = 0.001)]
+    depth_unit: f64,
     /// scene.json (its camera, and its gripper, structure and floor when present) or a camera object.
     #[arg(long)]
     camera: PathBuf,
@@ -57,10 +61,37 @@ fn encoded(path: &Path, encoding: &str) -> Result<EncodedImage> {
     })
 }
 
-/// The plan request these files make, from a scene.json or bare camera object.
+/// A 16-bit depth PNG in `unit` metres per count: as it is in millimetres,
+/// otherwise converted to float metres (0 stays "no reading").
+fn depth_file(path: &Path, unit: f64) -> Result<EncodedImage> {
+    anyhow::ensure!(
+        unit.is_finite() && unit > 0.0,
+        "--depth-unit must be a positive number of metres, got {unit}"
+    );
+    if unit == 0.001 {
+        return encoded(path, "png16_mm");
+    }
+    let img = image::open(path)
+        .with_context(|| format!("cannot decode {}", path.display()))?
+        .into_luma16();
+    Ok(EncodedImage {
+        encoding: "f32_m".into(),
+        data: img
+            .pixels()
+            .flat_map(|p| ((p.0[0] as f64 * unit) as f32).to_le_bytes())
+            .collect(),
+        width: img.width(),
+        height: img.height(),
+        stride: 0,
+    })
+}
+
+/// The plan request these files make, from a scene.json or bare camera object;
+/// the depth PNG counts `depth_unit` metres.
 pub fn request_from_files(
     rgb: Option<&Path>,
     depth: Option<&Path>,
+    depth_unit: f64,
     camera: &Value,
     gripper: Option<Value>,
     max_grasps: u32,
@@ -114,7 +145,7 @@ pub fn request_from_files(
             .map(|p| p.display().to_string())
             .unwrap_or_default(),
         rgb: rgb.map(|p| encoded(p, "auto")).transpose()?,
-        depth: depth.map(|p| encoded(p, "png16_mm")).transpose()?,
+        depth: depth.map(|p| depth_file(p, depth_unit)).transpose()?,
         camera: Some(raw_camera),
         gripper: Some(gripper),
         workspace,
@@ -137,6 +168,7 @@ pub fn run(args: PlanArgs) -> Result<()> {
     let raw = request_from_files(
         args.rgb.as_deref(),
         args.depth.as_deref(),
+        args.depth_unit,
         &camera,
         gripper,
         args.max_grasps,
@@ -187,4 +219,54 @@ pub fn run(args: PlanArgs) -> Result<()> {
     };
     println!("{}", serde_json::to_string_pretty(&plan)?);
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn camera() -> Value {
+        serde_json::json!({
+            "camera": {"fx": 600.0, "fy": 600.0, "cx": 1.5, "cy": 0.5,
+                       "camera_to_world": {"rotation": [[1, 0, 0], [0, -1, 0], [0, 0, -1]],
+                                           "translation": [0, 0, 1.0]}},
+            "gripper": {"max_opening": 0.085, "jaw_width": 0.022, "finger_depth": 0.0375}
+        })
+    }
+
+    /// A 4 × 2 depth PNG of counts 0, 5000, 10000, …
+    fn depth_png(dir: &tempfile::TempDir) -> PathBuf {
+        let counts: Vec<u16> = (0..8).map(|i| i * 5000).collect();
+        let img = image::ImageBuffer::<image::Luma<u16>, _>::from_raw(4, 2, counts).unwrap();
+        let path = dir.path().join("depth.png");
+        img.save(&path).unwrap();
+        path
+    }
+
+    #[test]
+    fn a_depth_png_in_another_unit_becomes_metres() {
+        let dir = tempfile::tempdir().unwrap();
+        let png = depth_png(&dir);
+        let tenth_mm = request_from_files(None, Some(&png), 0.0001, &camera(), None, 5).unwrap();
+        let d = tenth_mm.depth.unwrap();
+        assert_eq!((d.encoding.as_str(), d.width, d.height), ("f32_m", 4, 2));
+        let metres: Vec<f32> = d
+            .data
+            .chunks_exact(4)
+            .map(|b| f32::from_le_bytes(b.try_into().unwrap()))
+            .collect();
+        let expected: Vec<f32> = (0..8).map(|i| i as f32 * 0.5).collect();
+        assert!(
+            metres
+                .iter()
+                .zip(&expected)
+                .all(|(a, b)| (a - b).abs() < 1e-6),
+            "{metres:?}"
+        );
+        // Millimetres pass through as the PNG itself.
+        let mm = request_from_files(None, Some(&png), 0.001, &camera(), None, 5).unwrap();
+        assert_eq!(mm.depth.unwrap().encoding, "png16_mm");
+        let bad = request_from_files(None, Some(&png), 0.0, &camera(), None, 5).unwrap_err();
+        assert!(bad.to_string().contains("--depth-unit"), "{bad}");
+    }
 }
