@@ -97,8 +97,9 @@ impl Camera {
     }
 }
 
-/// Depth in metres (0 = no reading), row-major, with its width.
+/// A depth frame.
 struct Depth {
+    /// Metres along the optical axis, row-major; 0 = no reading.
     z: Vec<f32>,
     width: usize,
     height: usize,
@@ -227,8 +228,11 @@ fn gripper() -> GripperSpec {
 /// One camera's frames and its surveyed workspace.
 struct Scene {
     camera: Camera,
+    /// Surveyed from `empty`; every request carries it.
     workspace: Workspace,
+    /// The frame with objects in the tote.
     input: Depth,
+    /// The empty tote: the survey's source and the foreground's reference.
     empty: Depth,
 }
 
