@@ -25,10 +25,23 @@ pub struct Fused {
     /// True where the value is the sensor's own measurement.
     pub measured: Vec<bool>,
     pub alignment: Alignment,
+}
+
+impl Alignment {
+    /// Whether the prediction fits the sensor well enough to fill its holes:
+    /// a misfit of at most [`MAX_FILL_RESIDUAL`], or too few pairs to tell
+    /// (then the prediction is all there is).
+    pub fn fills_holes(&self) -> bool {
+        self.residual.is_nan() || self.residual <= MAX_FILL_RESIDUAL
+    }
+}
+
+impl Fused {
     /// Whether the prediction filled the sensor's holes; false when it
-    /// disagrees with the sensor by more than [`MAX_FILL_RESIDUAL`] (the holes
-    /// then stay unknown, as with the sensor alone).
-    pub filled: bool,
+    /// misfit the sensor (the holes then stay unknown, as with the sensor alone).
+    pub fn filled(&self) -> bool {
+        self.alignment.fills_holes()
+    }
 }
 
 /// The prediction fills holes only where its aligned shape matches the
@@ -216,7 +229,7 @@ fn local_offsets(sensor: &[f32], aligned: &[f32], width: usize, height: usize) -
 /// around), unless it misfits the sensor by more than [`MAX_FILL_RESIDUAL`].
 pub fn fuse(sensor: &[f32], predicted: &[f32], width: u32, height: u32) -> Fused {
     let alignment = fit_scale_shift(sensor, predicted);
-    if alignment.residual > MAX_FILL_RESIDUAL {
+    if !alignment.fills_holes() {
         return Fused {
             depth: sensor
                 .iter()
@@ -224,7 +237,6 @@ pub fn fuse(sensor: &[f32], predicted: &[f32], width: u32, height: u32) -> Fused
                 .collect(),
             measured: sensor.iter().map(|&s| valid(s)).collect(),
             alignment,
-            filled: false,
         };
     }
     let (a, b) = (alignment.scale as f32, alignment.shift as f32);
@@ -262,7 +274,6 @@ pub fn fuse(sensor: &[f32], predicted: &[f32], width: u32, height: u32) -> Fused
         depth,
         measured,
         alignment,
-        filled: true,
     }
 }
 
@@ -414,14 +425,18 @@ mod tests {
             "{:?}",
             f.alignment
         );
-        assert!(!f.filled);
+        assert!(!f.filled());
         for ((&s, &z), &m) in sensor.iter().zip(&f.depth).zip(&f.measured) {
             assert_eq!(m, s > 0.0);
             assert_eq!(z, s);
         }
         let agreeing: Vec<f32> = (0..w * h).map(floor).collect();
         let f = fuse(&sensor, &agreeing, w as u32, h as u32);
-        assert!(f.filled && f.alignment.residual < 1e-3, "{:?}", f.alignment);
+        assert!(
+            f.filled() && f.alignment.residual < 1e-3,
+            "{:?}",
+            f.alignment
+        );
         let hole = 15 * w + 45;
         assert!(
             (f.depth[hole] - floor(hole)).abs() < 1e-3,

@@ -472,10 +472,10 @@ pub fn reconstruct_and_plan(
                 shift: f.alignment.shift,
                 inlier_share: f.alignment.inlier_share,
                 residual: f.alignment.residual,
-                filled_holes: f.filled,
+                filled_holes: f.filled(),
             };
-            telemetry::fusion(f.filled);
-            let source = if f.filled {
+            telemetry::fusion(f.filled());
+            let source = if f.filled() {
                 DepthSource::Fused
             } else {
                 tracing::debug!(
