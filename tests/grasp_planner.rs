@@ -1024,6 +1024,55 @@ fn close_neighbour_forces_the_other_axis() {
     assert!((g.width - 2.0).abs() < 0.12, "width {}", g.width);
 }
 
+/// Two long bundles side by side, 0.22 m apart: a jaw (0.15 m thick) fits
+/// down the gap only with less than the full lateral clearance (0.125 m a
+/// side for a 2.5 m grab), and along their length they are too long to grip.
+/// The jaws open narrower and go down as deep as the load calls for.
+#[test]
+fn a_jaw_goes_down_a_gap_narrower_than_the_full_clearance() {
+    let cam = nadir_camera(0.0, 0.0, 12.0, 300.0);
+    let bundle = |y: f64| SynthBox {
+        c: [0.0, y],
+        half: [3.0, 0.4],
+        yaw: 0.0,
+        height: 0.7,
+    };
+    let gap = 0.22;
+    let boxes = [bundle(-(0.4 + gap / 2.0)), bundle(0.4 + gap / 2.0)];
+    let g = hold_gripper();
+    let out = plan_simple(&render_boxes(&cam, &boxes), &cam, &g, None, 0.0);
+    let top = top_grasp(&out);
+    assert!(
+        top.closing_axis[1].abs() > 0.95,
+        "jaws close across the bundles: {:?}",
+        top.closing_axis
+    );
+    // The jaws grip most of the way down the 0.7 m load ...
+    assert!(
+        top.features.grip_depth >= 0.4,
+        "grip {:.3}",
+        top.features.grip_depth
+    );
+    // ... with the inner jaw inside the gap, clear of the neighbour.
+    let opening = top.width + 2.0 * top.features.opening_margin;
+    let own_centre_y = if top.position[1] < 0.0 {
+        -(0.4 + gap / 2.0)
+    } else {
+        0.4 + gap / 2.0
+    };
+    let inner_jaw_outer_face =
+        (top.position[1] - own_centre_y).abs() + opening / 2.0 + g.jaw_thickness;
+    assert!(
+        opening >= 0.8 && inner_jaw_outer_face <= 0.4 + gap + 0.01,
+        "opening {opening:.3}, inner jaw reaches {inner_jaw_outer_face:.3} from the load's centre"
+    );
+    assert!(
+        top.features.opening_margin < 0.125,
+        "margin {:.3}",
+        top.features.opening_margin
+    );
+}
+
 /// Sacks of one lot in a hold: two standing touching merge into one top
 /// layer twice the others' size, and jaws centred on it would close on the
 /// seam. The lone sacks rank first; the merged layer keeps a grasp, ranked
