@@ -41,14 +41,15 @@ for scenario in ("bench", "hold"):
                      "ece": o["ece"], "ece_raw": o["ece_raw"], "worst_class": worst[0],
                      "worst_class_success": worst[1]["success_rate"],
                      "dig_success": r["classes"].get("bulk", {}).get("success_rate"),
+                     "no_passing_pick": o["no_passing_pick"],
                      "depth_abs_rel": r["depth"]["abs_rel"], "wall_s": r["wall_s"]})
 json.dump({"maps": maps}, open("model/calibration.json", "w"), indent=1)
 json.dump(rows, open(os.path.join(out, "summary.json"), "w"), indent=1)
 for x in rows:
     pose = "n/a" if x["pose_accuracy"] is None else "%.1f %%" % (100 * x["pose_accuracy"])
     dig = "" if x["dig_success"] is None else "  dig %.1f %%" % (100 * x["dig_success"])
-    print("%-5s %-5s success %5.1f %%  pose %s  ECE %.3f (raw %.3f)  worst %s %.0f %%%s" % (
+    print("%-5s %-5s success %5.1f %%  pose %s  ECE %.3f (raw %.3f)  worst %s %.0f %%%s  no passing pick %d" % (
         x["scenario"], x["mode"], 100 * x["success_rate"], pose, x["ece"], x["ece_raw"],
-        x["worst_class"], 100 * x["worst_class_success"], dig))
+        x["worst_class"], 100 * x["worst_class_success"], dig, x["no_passing_pick"]))
 PY
 echo "eval set: $(( $(date +%s) - start )) s; calibration -> model/calibration.json" >&2

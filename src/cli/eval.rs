@@ -91,12 +91,13 @@ pub fn run(args: EvalArgs) -> Result<()> {
     })?;
     let o = &results.overall;
     println!(
-        "{} {}: success {}/{} = {:.1} %, pose accuracy {}, ECE {:.3} (raw {:.3}), depth AbsRel {:.3}; {:.0} s -> {}",
+        "{} {}: success {}/{} = {:.1} % ({} with no passing pick), pose accuracy {}, ECE {:.3} (raw {:.3}), depth AbsRel {:.3}; {:.0} s -> {}",
         results.scenario,
         results.mode,
         o.successes,
         o.attempts,
         100.0 * o.success_rate,
+        o.no_passing_pick,
         o.pose_accuracy
             .map_or("n/a".into(), |p| format!("{:.1} %", 100.0 * p)),
         o.ece,

@@ -564,6 +564,91 @@ fn true_bite(
     v
 }
 
+/// Shares of the target's size, per horizontal axis, that [`oracle_pick`]
+/// tries as offsets of the grasp centre from the centre of mass (inside the
+/// stable region of [`STABLE_SHARE`]).
+const ORACLE_OFFSETS: [f64; 5] = [-0.15, -0.075, 0.0, 0.075, 0.15];
+
+/// A pick that passes every rule, planned from the ground truth, if the scene
+/// has one: for each load with nothing on it, each graspable yaw (and a few
+/// degrees either side), centres around its centre of mass, jaws opened to
+/// the load's exact extent and sunk exactly as deep as the depth rule asks.
+/// This is a bound on what any planner can score on the scene, not a
+/// planner: it knows the true poses.
+pub fn oracle_pick(scene: &Scene) -> Option<Grasp> {
+    let gripper = &scene.gripper;
+    for target in scene.objects.iter().filter(|o| o.heap.is_none()) {
+        if scene
+            .objects
+            .iter()
+            .any(|q| q.supported_by == Some(target.id))
+        {
+            continue;
+        }
+        let profile = extent_profile(target);
+        let (bottom, _) = vertical_range(target);
+        let com = centre_of_mass(target);
+        let r = target.pose.rotation_matrix();
+        let axes: Vec<Vector3<f64>> = (0..3)
+            .filter_map(|i| {
+                let col: Vector3<f64> = r.column(i).into();
+                horizontal(col)
+                    .filter(|_| col.z.abs() < 0.7)
+                    .map(|h| h * extent_along(target, &h))
+            })
+            .collect();
+        let (u, v) = match axes.as_slice() {
+            [a, b, ..] => (*a, *b),
+            [a] => (*a, Vector3::new(-a.y, a.x, 0.0)),
+            [] => (Vector3::zeros(), Vector3::zeros()),
+        };
+        for k in graspable_yaws(&profile, gripper.max_opening) {
+            for dk in [0.0, -5.0, 5.0, -10.0, 10.0] {
+                let a = (k as f64 + dk).to_radians();
+                let axis = Vector3::new(a.cos(), a.sin(), 0.0);
+                let width = extent_along(target, &axis);
+                if width > gripper.max_opening {
+                    continue;
+                }
+                for &su in &ORACLE_OFFSETS {
+                    for &sv in &ORACLE_OFFSETS {
+                        let c = com + su * u + sv * v;
+                        let Some((o, top_z)) = object_under(scene, c.x, c.y) else {
+                            continue;
+                        };
+                        if o.id != target.id {
+                            continue;
+                        }
+                        let needed = gripper.finger_depth.min(MIN_GRIP_SHARE * (top_z - bottom));
+                        let g = Grasp {
+                            rank: 0,
+                            kind: GraspKind::Pick,
+                            position: [c.x, c.y, top_z - needed / 2.0],
+                            orientation: [0.0, 0.0, 0.0, 1.0],
+                            approach: [0.0, 0.0, -1.0],
+                            closing_axis: [axis.x, axis.y, 0.0],
+                            width,
+                            confidence: 1.0,
+                            object_id: target.id as u32,
+                            pixel: [0, 0],
+                            bite_volume_m3: None,
+                            object_centre: None,
+                            features: crate::grasp::GraspFeatures {
+                                grip_depth: needed,
+                                ..Default::default()
+                            },
+                        };
+                        if judge_pick(scene, &g).success() {
+                            return Some(g);
+                        }
+                    }
+                }
+            }
+        }
+    }
+    None
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -714,6 +799,49 @@ mod tests {
         // Closing along x instead keeps the jaws clear of it.
         let v = judge(&crate_scene(vec![nb]), &pick(0.0, 0.0, [1.0, 0.0], 2.0));
         assert!(v.success(), "{:?}", v.failed);
+    }
+
+    /// A box `size` (1 m tall) standing at (x, y) beside the crate.
+    fn neighbour(scene: &Scene, x: f64, y: f64, size: [f64; 2]) -> SceneObject {
+        let mut nb = scene.objects[0].clone();
+        nb.size = [size[0], size[1], 1.0];
+        nb.pose = crate::camera::RigidTransform::from_parts(
+            &Matrix3::identity(),
+            &Vector3::new(x, y, 0.5),
+        );
+        nb
+    }
+
+    #[test]
+    fn the_oracle_finds_a_passing_pick_on_a_lone_crate() {
+        let scene = crate_scene(vec![]);
+        let g = oracle_pick(&scene).expect("a lone crate can be picked");
+        assert!(judge(&scene, &g).success());
+    }
+
+    /// The crate hemmed in 0.05 m off each face (the jaws are 0.15 m thick)
+    /// by boxes 3 m square, too wide for the 2.5 m opening: no pick passes.
+    /// Without the neighbours off the long faces, closing along y does.
+    #[test]
+    fn the_oracle_finds_no_pick_where_none_passes() {
+        let scene = crate_scene(vec![]);
+        let around = [(0.0, 2.15), (0.0, -2.15), (2.55, 0.0), (-2.55, 0.0)];
+        let hem = |skip: &[usize]| -> Scene {
+            let extra = around
+                .iter()
+                .enumerate()
+                .filter(|(k, _)| !skip.contains(k))
+                .map(|(_, &(x, y))| neighbour(&scene, x, y, [3.0, 3.0]))
+                .collect();
+            crate_scene(extra)
+        };
+        assert!(oracle_pick(&hem(&[])).is_none());
+        // One long face free is not enough: the other jaw still meets a neighbour.
+        assert!(oracle_pick(&hem(&[0])).is_none());
+        let open_side = hem(&[0, 1]);
+        let g = oracle_pick(&open_side).expect("both long faces are free");
+        assert!(judge(&open_side, &g).success());
+        assert!(g.closing_axis[1].abs() > 0.95, "{:?}", g.closing_axis);
     }
 
     /// Fingertips 6 mm into the floor: within a crane grab's contact slack

@@ -189,6 +189,9 @@ pub struct Attempt {
     pub kind: Option<&'static str>,
     pub bite_m3: Option<f64>,
     pub grip_share: Option<f64>,
+    /// Picks: whether the scene has a pick that passes the judge at all
+    /// ([`judge::oracle_pick`], planned from the ground truth); None for digs.
+    pub pick_exists: Option<bool>,
     /// The grasp itself, for the gallery.
     #[serde(skip)]
     pub grasp: Option<Grasp>,
@@ -366,7 +369,7 @@ async fn run_split(
             let (plan, depth) = job.await.context("plan task")?.context("plan")?;
             planned.push((plan.grasps.into_iter().next(), depth));
         }
-        let judged: Vec<(Verdict, DepthAcc)> = frames
+        let judged: Vec<(Verdict, DepthAcc, Option<bool>)> = frames
             .par_iter()
             .zip(&planned)
             .map(|((f, _), (g, depth))| {
@@ -376,10 +379,12 @@ async fn run_split(
                 };
                 let mut acc = DepthAcc::default();
                 acc.add(&depth.data, &f.images.depth);
-                (verdict, acc)
+                let bulk = f.scene.objects.iter().any(|o| o.heap.is_some());
+                let pick_exists = (!bulk).then(|| judge::oracle_pick(&f.scene).is_some());
+                (verdict, acc, pick_exists)
             })
             .collect();
-        for ((&k, ((frame, redrawn), (grasp, depth))), (verdict, acc)) in chunk
+        for ((&k, ((frame, redrawn), (grasp, depth))), (verdict, acc, pick_exists)) in chunk
             .iter()
             .zip(frames.into_iter().zip(planned))
             .zip(judged)
@@ -403,6 +408,7 @@ async fn run_split(
                 }),
                 bite_m3: verdict.bite_m3,
                 grip_share: verdict.grip_share,
+                pick_exists,
                 grasp,
             });
             if keep_frames {
@@ -424,6 +430,10 @@ pub struct Tally {
     pub pose_accuracy: Option<f64>,
     /// Failures by rule.
     pub failures: BTreeMap<&'static str, usize>,
+    /// Pick attempts whose scene has no pick that passes the judge at all
+    /// (no planner could succeed there): the success rate's ceiling is
+    /// `1 - no_passing_pick / attempts`.
+    pub no_passing_pick: usize,
 }
 
 fn tally<'a>(attempts: impl IntoIterator<Item = &'a Attempt>) -> Tally {
@@ -439,6 +449,7 @@ fn tally<'a>(attempts: impl IntoIterator<Item = &'a Attempt>) -> Tally {
             poses += 1;
             pose_hits += p as usize;
         }
+        t.no_passing_pick += (a.pick_exists == Some(false)) as usize;
     }
     t.success_rate = t.successes as f64 / t.attempts.max(1) as f64;
     t.pose_accuracy = (poses > 0).then(|| pose_hits as f64 / poses as f64);
@@ -475,6 +486,8 @@ pub struct Overall {
     /// The same for the planner's raw confidence.
     pub ece_raw: f64,
     pub failures: BTreeMap<&'static str, usize>,
+    /// See [`Tally::no_passing_pick`].
+    pub no_passing_pick: usize,
 }
 
 #[derive(Debug, Serialize)]
@@ -585,6 +598,7 @@ pub async fn run(engine: Arc<Engine>, cfg: &EvalConfig, out: &Path) -> Result<Re
             ece,
             ece_raw,
             failures: all.failures,
+            no_passing_pick: all.no_passing_pick,
         },
         depth: test.depth.score(),
         cells: cells.into_iter().map(|(k, v)| (k, tally(v))).collect(),
@@ -680,4 +694,41 @@ fn write_gallery(test: &SplitRun, n: usize, out: &Path) -> Result<()> {
     )
     .context("failures.json")?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn attempt(success: bool, pick_exists: Option<bool>) -> Attempt {
+        Attempt {
+            index: 0,
+            class: "crate".into(),
+            arrangement: Some("alone"),
+            raw_confidence: 0.5,
+            confidence: 0.5,
+            success,
+            failed: if success { vec![] } else { vec!["collision"] },
+            pose_ok: Some(success),
+            kind: Some(if pick_exists.is_some() { "pick" } else { "dig" }),
+            bite_m3: None,
+            grip_share: None,
+            pick_exists,
+            grasp: None,
+        }
+    }
+
+    #[test]
+    fn a_tally_counts_the_picks_no_planner_could_make() {
+        let t = tally(&[
+            attempt(true, Some(true)),
+            attempt(false, Some(true)),
+            attempt(false, Some(false)),
+            attempt(false, None),
+        ]);
+        assert_eq!((t.attempts, t.successes), (4, 1));
+        assert_eq!(t.failures["collision"], 3);
+        // Only the pick whose scene has no passing pick; a dig is never counted.
+        assert_eq!(t.no_passing_pick, 1);
+    }
 }
