@@ -608,10 +608,9 @@ fn evaluate(
     // allows, and narrower where a neighbour stands close (a jaw let down a
     // gap between side-by-side loads): the deepest grip wins, the wider
     // opening on a tie.
-    let mut best: Option<(f64, Sweep, f64, f64)> = None;
-    for share in OPENING_CLEARANCE_SHARES {
-        let opening = (width + 2.0 * share * p.clearance).min(g.max_opening);
-        let sw = sweep(
+    // The jaws' swept region at an opening, grown outward by `grow`.
+    let jaws_sweep = |opening: f64, grow: f64, seen| {
+        sweep(
             ctx.obstacles,
             centre,
             axis,
@@ -620,9 +619,14 @@ fn evaluate(
             jt,
             jw,
             blind,
-            0.0,
+            grow,
             seen,
-        );
+        )
+    };
+    let mut best: Option<(f64, Sweep, f64, f64)> = None;
+    for share in OPENING_CLEARANCE_SHARES {
+        let opening = (width + 2.0 * share * p.clearance).min(g.max_opening);
+        let sw = jaws_sweep(opening, 0.0, seen);
         // Nothing seen under the jaws: they may go the full finger depth (the
         // unknown share lowers the confidence instead).
         let z_obstacle = if sw.max_top > UNKNOWN {
@@ -675,18 +679,7 @@ fn evaluate(
     let m_ref = p.clearance.max(cell);
     let mut clearance = 0.0;
     for m in [0.5 * m_ref, m_ref, 2.0 * m_ref] {
-        let s2 = sweep(
-            ctx.obstacles,
-            centre,
-            axis,
-            width / 2.0,
-            opening / 2.0,
-            jt,
-            jw,
-            blind,
-            m,
-            None,
-        );
+        let s2 = jaws_sweep(opening, m, None);
         if s2.max_top > UNKNOWN && s2.max_top as f64 > z_tip + 0.5 * p.z_clearance {
             break;
         }
