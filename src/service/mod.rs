@@ -464,7 +464,13 @@ pub fn reconstruct_and_plan(
 ) -> Result<Planned, ServiceError> {
     let t0 = std::time::Instant::now();
     let (w, h) = (d.camera.width, d.camera.height);
-    let (data, measured, source, alignment) = match (d.sensor, predicted) {
+    // Before fusing: the speckled holes are filled from the sensor's own returns,
+    // which the prediction would otherwise fill at its own height.
+    let sensor = d.sensor.map(|mut s| {
+        fusion::fill_speckled_holes(&mut s.data, w as usize, h as usize);
+        s
+    });
+    let (data, measured, source, alignment) = match (sensor, predicted) {
         (Some(s), Some(p)) => {
             let f = fusion::fuse(&s.data, &p.data, w, h);
             let a = AlignmentReport {
