@@ -1073,6 +1073,36 @@ fn a_jaw_goes_down_a_gap_narrower_than_the_full_clearance() {
     );
 }
 
+/// Eval scenes whose pipe bundles stand side by side (hold seeds 11 and 15,
+/// sensor depth; `quaygrasp eval --scenario hold --seed S --mode depth`):
+/// under σ of 4–9 cm on 0.12–0.2 m cells, the cells of the gap beside a
+/// bundle were walked into as its flank and opened for, and the inner jaw met
+/// the neighbour or found no room (`no_object`, `stable`, `depth`). A load
+/// whose top layer is already as wide as it stands tall has no rounder flank
+/// to open for; the top grasp now passes the eval's judge in both.
+#[test]
+fn side_by_side_bundles_from_the_eval_are_not_opened_for_their_noisy_flanks() {
+    use quaygrasp::eval::{attempt, judge, request, Mode};
+    use quaygrasp::service::{reconstruct_and_plan, request::validate};
+    for (seed, k) in [(11, 141), (15, 366)] {
+        let frame = attempt(Scenario::Hold, seed, k, true);
+        assert_eq!(frame.scene.objects[0].class, "pipe_bundle");
+        let decoded = validate(request(&frame, Mode::Depth), &Default::default(), 5).unwrap();
+        let planned = reconstruct_and_plan(decoded, None).unwrap();
+        let top = planned
+            .grasps
+            .first()
+            .unwrap_or_else(|| panic!("seed {seed}, attempt {k}: no grasp"));
+        let verdict = judge::judge(&frame.scene, top);
+        assert!(
+            verdict.success(),
+            "seed {seed}, attempt {k}: {:?} (width {:.2})",
+            verdict.failed,
+            top.width
+        );
+    }
+}
+
 /// Sacks of one lot in a hold: two standing touching merge into one top
 /// layer twice the others' size, and jaws centred on it would close on the
 /// seam. The lone sacks rank first; the merged layer keeps a grasp, ranked

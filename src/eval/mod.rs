@@ -313,14 +313,22 @@ pub fn request(frame: &sim::Frame, mode: Mode) -> RawPlanRequest {
     }
 }
 
+/// The `k`-th attempt's frame of a `scenario` eval split with `seed` (sensor
+/// depth rendered where `sensor`), as `quaygrasp eval` judges it: a frame
+/// in a test can be the very scene an eval attempt failed on.
+pub fn attempt(scenario: Scenario, seed: u64, k: usize, sensor: bool) -> sim::Frame {
+    let cells = protocol(scenario, sensor);
+    attempt_frame(scenario, seed, &cells, k).0
+}
+
 /// The `k`-th attempt's scene: the protocol cell's spec at the first index
 /// (k, then k + 10⁶, …) whose scene has a reachable load.
-fn attempt_frame(cfg: &EvalConfig, seed: u64, cells: &[Cell], k: usize) -> (sim::Frame, u64) {
+fn attempt_frame(scenario: Scenario, seed: u64, cells: &[Cell], k: usize) -> (sim::Frame, u64) {
     let cell = &cells[k % cells.len()];
     let mut redrawn = 0;
     for r in 0..50u64 {
         let index = k as u64 + r * 1_000_000;
-        let scene = sim::generate_scene(cfg.scenario, seed, index, WIDTH, HEIGHT, &cell.spec);
+        let scene = sim::generate_scene(scenario, seed, index, WIDTH, HEIGHT, &cell.spec);
         if has_reachable_load(&scene) {
             let images = sim::render::render(&scene);
             return (sim::Frame { scene, images }, redrawn);
@@ -330,7 +338,7 @@ fn attempt_frame(cfg: &EvalConfig, seed: u64, cells: &[Cell], k: usize) -> (sim:
     // Practically unreachable; the last draw is judged as it is.
     let index = k as u64 + 50 * 1_000_000;
     (
-        sim::simulate(cfg.scenario, seed, index, WIDTH, HEIGHT, &cell.spec),
+        sim::simulate(scenario, seed, index, WIDTH, HEIGHT, &cell.spec),
         redrawn,
     )
 }
@@ -353,7 +361,7 @@ async fn run_split(
     for chunk in (0..scenes).collect::<Vec<_>>().chunks(CHUNK) {
         let frames: Vec<(sim::Frame, u64)> = chunk
             .par_iter()
-            .map(|&k| attempt_frame(cfg, seed, &cells, k))
+            .map(|&k| attempt_frame(cfg.scenario, seed, &cells, k))
             .collect();
         let mut jobs = Vec::with_capacity(frames.len());
         for (f, _) in &frames {

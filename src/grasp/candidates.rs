@@ -529,6 +529,20 @@ struct Shape {
     width_excess: f64,
 }
 
+/// The widest a load's flanks may open the jaws, given its top layer's
+/// `width`: a round load lying on the floor is as wide as it stands tall
+/// (plus a pixel and the height's noise), so a load whose top layer is
+/// already that wide has no rounder flank to open for. Under σ of 4–9 cm on
+/// 0.12–0.2 m cells the flank cells of a pipe bundle or timber pack reach
+/// into the gap beside it: a bundle 0.87 m wide and 0.8 m tall was opened
+/// for 1.41 m, and its jaws met the neighbour 0.47 m away. Test splits of
+/// hold seeds 11–16 (2250 attempts each): depth 2116 → 2119 (4 fixed, a
+/// coil's axis lost), rgbd 2108 → 2112 (4 fixed, none lost); bench depth,
+/// rgbd and rgb (seeds 11–13) and hold rgb (seeds 11–12) unchanged.
+fn round_width_cap(width: f64, top_h: f32, f: &ObjectFit, sigma: f64) -> f64 {
+    (top_h as f64 + f.pixel_area.sqrt() + 2.0 * sigma).max(width)
+}
+
 /// One object, one closing direction: feasibility, features, grasp.
 #[allow(clippy::too_many_arguments)]
 fn evaluate(
@@ -572,7 +586,10 @@ fn evaluate(
     // The flanks are the object's own, not obstacles, in the sweeps: keeping
     // them as obstacles lost 3 + 3 attempts on hold seed 12.
     let width = (full_extent + f.pixel_area.sqrt())
-        .clamp(width, 1.5 * width)
+        .clamp(
+            width,
+            (1.5 * width).min(round_width_cap(width, top_h, f, p.sigma)),
+        )
         .min(g.max_opening);
     // `mid`: offsets from the centroid across the jaws (s) and along them (t).
     let [ms, mt] = mid;
