@@ -1103,6 +1103,38 @@ fn side_by_side_bundles_from_the_eval_are_not_opened_for_their_noisy_flanks() {
     }
 }
 
+/// Standing steel coils from the eval (hold seeds 11 and 13, sensor depth):
+/// the sensor loses four in five returns off a polished top seen nearly
+/// head-on, and the ring came to the planner as arcs, each gripped off the
+/// coil's centre (`width`, `stable`). Filled from the returns that got
+/// through, the ring is whole and the jaws close across the coil.
+#[test]
+fn standing_coils_from_the_eval_whose_tops_the_sensor_speckles_are_gripped_whole() {
+    use quaygrasp::eval::{attempt, judge, request, Mode};
+    use quaygrasp::service::{reconstruct_and_plan, request::validate};
+    for (seed, k) in [(11, 209), (13, 234)] {
+        let frame = attempt(Scenario::Hold, seed, k, true);
+        let coil = &frame.scene.objects[0];
+        assert_eq!(
+            (coil.class.as_str(), coil.variant.as_deref()),
+            ("steel_coil", Some("standing"))
+        );
+        let decoded = validate(request(&frame, Mode::Depth), &Default::default(), 5).unwrap();
+        let planned = reconstruct_and_plan(decoded, None).unwrap();
+        let top = planned
+            .grasps
+            .first()
+            .unwrap_or_else(|| panic!("seed {seed}, attempt {k}: no grasp"));
+        let verdict = judge::judge(&frame.scene, top);
+        assert!(
+            verdict.success(),
+            "seed {seed}, attempt {k}: {:?} (width {:.2})",
+            verdict.failed,
+            top.width
+        );
+    }
+}
+
 /// Sacks of one lot in a hold: two standing touching merge into one top
 /// layer twice the others' size, and jaws centred on it would close on the
 /// seam. The lone sacks rank first; the merged layer keeps a grasp, ranked
