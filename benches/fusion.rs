@@ -1,5 +1,6 @@
 //! Sensor-depth fusion (`depth::fusion::fuse`): the robust scale/shift fit, the
-//! per-tile local correction and the fill of sensor holes, at 320×240 and 640×480.
+//! per-tile local correction and the fill of sensor holes, at 320×240 and 640×480;
+//! and the fill of speckled sensor holes from their own returns.
 //! The "prediction" is the true depth with a 7% scale error, a 0.3 m shift and a
 //! deterministic ripple, so the fit has real work to do.
 //!
@@ -30,6 +31,14 @@ fn bench_fusion(c: &mut Criterion) {
             .collect();
         g.bench_function(format!("fuse_{w}x{h}"), |b| {
             b.iter(|| fusion::fuse(black_box(&sensor), &predicted, w, h))
+        });
+        // The sensor's own fill of speckled holes, which runs first (the copy
+        // of the frame it works on is part of each iteration).
+        g.bench_function(format!("fill_speckled_holes_{w}x{h}"), |b| {
+            b.iter(|| {
+                let mut d = black_box(&sensor).clone();
+                fusion::fill_speckled_holes(&mut d, w as usize, h as usize)
+            })
         });
     }
     g.finish();

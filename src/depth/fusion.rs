@@ -271,29 +271,66 @@ pub fn fill_speckled_holes(depth: &mut [f32], width: usize, height: usize) -> us
     }
     let source = depth.to_vec();
     let (w, h) = (width as i64, height as i64);
-    let at = |x: i64, y: i64| -> Option<f32> {
-        (x >= 0 && y >= 0 && x < w && y < h).then(|| source[(y * w + x) as usize])
+    // Returns most of whose neighbours are holes. A return on the image's
+    // border has at most five neighbours and is never an island.
+    let mut island = vec![false; width * height];
+    let mut islands = 0usize;
+    for y in 1..height - 1 {
+        for x in 1..width - 1 {
+            let k = y * width + x;
+            if !valid(source[k]) {
+                continue;
+            }
+            let holes = [
+                k - width - 1,
+                k - width,
+                k - width + 1,
+                k - 1,
+                k + 1,
+                k + width - 1,
+                k + width,
+                k + width + 1,
+            ]
+            .iter()
+            .filter(|&&n| !valid(source[n]))
+            .count();
+            if holes >= SPECKLE_MIN_HOLE_NEIGHBOURS {
+                island[k] = true;
+                islands += 1;
+            }
+        }
+    }
+    if islands < SPECKLE_MIN_RETURNS {
+        return 0;
+    }
+    // Islands per window, from a summed-area table: most holes (shadows,
+    // occlusions) have none near them and are passed over at once.
+    let stride = width + 1;
+    let mut sat = vec![0u32; stride * (height + 1)];
+    for y in 0..height {
+        let mut row = 0u32;
+        for x in 0..width {
+            row += u32::from(island[y * width + x]);
+            sat[(y + 1) * stride + x + 1] = sat[y * stride + x + 1] + row;
+        }
+    }
+    let islands_in = |x0: i64, y0: i64, x1: i64, y1: i64| -> u32 {
+        let (x0, y0) = (x0.max(0) as usize, y0.max(0) as usize);
+        let (x1, y1) = ((x1.min(w - 1) + 1) as usize, (y1.min(h - 1) + 1) as usize);
+        sat[y1 * stride + x1] + sat[y0 * stride + x0]
+            - sat[y0 * stride + x1]
+            - sat[y1 * stride + x0]
     };
-    // Returns most of whose neighbours are holes (the image border counts as
-    // measured, so no return is an island for lying on it).
-    let island: Vec<bool> = (0..width * height)
-        .map(|k| {
-            let (x, y) = ((k % width) as i64, (k / width) as i64);
-            valid(source[k])
-                && (-1..=1)
-                    .flat_map(|dy| (-1..=1).map(move |dx| (dx, dy)))
-                    .filter(|&(dx, dy)| (dx, dy) != (0, 0))
-                    .filter(|&(dx, dy)| at(x + dx, y + dy).is_some_and(|z| !valid(z)))
-                    .count()
-                    >= SPECKLE_MIN_HOLE_NEIGHBOURS
-        })
-        .collect();
     let mut near: Vec<(f32, usize)> = Vec::new();
     let mut filled = 0;
     for y in 0..h {
         for x in 0..w {
             let k = (y * w + x) as usize;
             if valid(source[k]) {
+                continue;
+            }
+            let r = SPECKLE_RADIUS;
+            if (islands_in(x - r, y - r, x + r, y + r) as usize) < SPECKLE_MIN_RETURNS {
                 continue;
             }
             near.clear();
