@@ -1073,6 +1073,33 @@ fn a_jaw_goes_down_a_gap_narrower_than_the_full_clearance() {
     );
 }
 
+/// Plans the hold eval's attempt `k` of `seed` from its sensor depth through
+/// the service's pipeline (speckle fill included) and asserts that the top
+/// grasp passes the eval's judge; `expect` checks the scene is the one meant.
+fn assert_eval_attempt_passes(
+    seed: u64,
+    k: usize,
+    expect: impl Fn(&quaygrasp::sim::scene::SceneObject),
+) {
+    use quaygrasp::eval::{attempt, judge, request, Mode};
+    use quaygrasp::service::{reconstruct_and_plan, request::validate};
+    let frame = attempt(Scenario::Hold, seed, k, true);
+    expect(&frame.scene.objects[0]);
+    let decoded = validate(request(&frame, Mode::Depth), &Default::default(), 5).unwrap();
+    let planned = reconstruct_and_plan(decoded, None).unwrap();
+    let top = planned
+        .grasps
+        .first()
+        .unwrap_or_else(|| panic!("seed {seed}, attempt {k}: no grasp"));
+    let verdict = judge::judge(&frame.scene, top);
+    assert!(
+        verdict.success(),
+        "seed {seed}, attempt {k}: {:?} (width {:.2})",
+        verdict.failed,
+        top.width
+    );
+}
+
 /// Eval scenes whose pipe bundles stand side by side (hold seeds 11 and 15,
 /// sensor depth; `quaygrasp eval --scenario hold --seed S --mode depth`):
 /// under σ of 4–9 cm on 0.12–0.2 m cells, the cells of the gap beside a
@@ -1082,24 +1109,8 @@ fn a_jaw_goes_down_a_gap_narrower_than_the_full_clearance() {
 /// to open for; the top grasp now passes the eval's judge in both.
 #[test]
 fn side_by_side_bundles_from_the_eval_are_not_opened_for_their_noisy_flanks() {
-    use quaygrasp::eval::{attempt, judge, request, Mode};
-    use quaygrasp::service::{reconstruct_and_plan, request::validate};
     for (seed, k) in [(11, 141), (15, 366)] {
-        let frame = attempt(Scenario::Hold, seed, k, true);
-        assert_eq!(frame.scene.objects[0].class, "pipe_bundle");
-        let decoded = validate(request(&frame, Mode::Depth), &Default::default(), 5).unwrap();
-        let planned = reconstruct_and_plan(decoded, None).unwrap();
-        let top = planned
-            .grasps
-            .first()
-            .unwrap_or_else(|| panic!("seed {seed}, attempt {k}: no grasp"));
-        let verdict = judge::judge(&frame.scene, top);
-        assert!(
-            verdict.success(),
-            "seed {seed}, attempt {k}: {:?} (width {:.2})",
-            verdict.failed,
-            top.width
-        );
+        assert_eval_attempt_passes(seed, k, |o| assert_eq!(o.class, "pipe_bundle"));
     }
 }
 
@@ -1110,28 +1121,13 @@ fn side_by_side_bundles_from_the_eval_are_not_opened_for_their_noisy_flanks() {
 /// through, the ring is whole and the jaws close across the coil.
 #[test]
 fn standing_coils_from_the_eval_whose_tops_the_sensor_speckles_are_gripped_whole() {
-    use quaygrasp::eval::{attempt, judge, request, Mode};
-    use quaygrasp::service::{reconstruct_and_plan, request::validate};
     for (seed, k) in [(11, 209), (13, 234)] {
-        let frame = attempt(Scenario::Hold, seed, k, true);
-        let coil = &frame.scene.objects[0];
-        assert_eq!(
-            (coil.class.as_str(), coil.variant.as_deref()),
-            ("steel_coil", Some("standing"))
-        );
-        let decoded = validate(request(&frame, Mode::Depth), &Default::default(), 5).unwrap();
-        let planned = reconstruct_and_plan(decoded, None).unwrap();
-        let top = planned
-            .grasps
-            .first()
-            .unwrap_or_else(|| panic!("seed {seed}, attempt {k}: no grasp"));
-        let verdict = judge::judge(&frame.scene, top);
-        assert!(
-            verdict.success(),
-            "seed {seed}, attempt {k}: {:?} (width {:.2})",
-            verdict.failed,
-            top.width
-        );
+        assert_eval_attempt_passes(seed, k, |o| {
+            assert_eq!(
+                (o.class.as_str(), o.variant.as_deref()),
+                ("steel_coil", Some("standing"))
+            )
+        });
     }
 }
 
