@@ -1131,6 +1131,18 @@ fn standing_coils_from_the_eval_whose_tops_the_sensor_speckles_are_gripped_whole
     }
 }
 
+/// Eval scenes with a gap the jaw fits between two loads (hold seed 14, timber
+/// packs 0.34 m apart under 0.18 m cells; seed 13, pipe bundles; sensor
+/// depth): the jaws' sweep, always a full cell past its blind margin, reached
+/// beyond the jaw's outer face into the neighbour, and no grasp was left.
+/// Reaching at most half a cell past the jaw's face, the jaw goes down the gap.
+#[test]
+fn loads_side_by_side_from_the_eval_are_gripped_down_a_gap_the_jaw_fits() {
+    for (seed, k, class) in [(14, 119, "timber_pack"), (13, 366, "pipe_bundle")] {
+        assert_eval_attempt_passes(seed, k, |o| assert_eq!(o.class, class));
+    }
+}
+
 /// Sacks of one lot in a hold: two standing touching merge into one top
 /// layer twice the others' size, and jaws centred on it would close on the
 /// seam. The lone sacks rank first; the merged layer keeps a grasp, ranked

@@ -148,8 +148,20 @@ pub fn sweep(
 ) -> Sweep {
     let c = hm.cell;
     let s_in = half_width + blind;
-    // Never thinner than one cell, so narrow jaws on a coarse map still see something.
-    let s_out = (half_open + thickness).max(s_in + c) + grow_out;
+    // At least half a cell thick, so narrow jaws on a coarse map still see
+    // something, and a cell thick where that stays within half a cell of the
+    // jaw's outer face (a cell centred there may hold what the jaw meets).
+    // Always a full cell beyond `s_in` (the blind margin) reached past the jaw into a
+    // neighbour across a gap the jaw fits: timber packs 0.34 m apart under
+    // 0.18 m cells got no grasp. Hold depth, seeds 11–16 (test splits), 2119
+    // → 2122, none lost; hold rgbd and bench (seeds 11–13) unchanged. Half a
+    // cell past the jaw's face at every opening lost 8 of hold depth's 2250.
+    let jaw_face = half_open + thickness;
+    let s_out = (jaw_face + c / 2.0)
+        .min(s_in + c)
+        .max(jaw_face)
+        .max(s_in + c / 2.0)
+        + grow_out;
     let half_t = jaw_width / 2.0 + c / 2.0 + grow_out;
     let mut out = Sweep {
         max_top: UNKNOWN,
