@@ -321,6 +321,7 @@ pub fn fill_speckled_holes(depth: &mut [f32], width: usize, height: usize) -> us
             - sat[y0 * stride + x1]
             - sat[y1 * stride + x0]
     };
+    let r = SPECKLE_RADIUS;
     let mut near: Vec<(f32, usize)> = Vec::new();
     let mut filled = 0;
     for y in 0..h {
@@ -329,13 +330,12 @@ pub fn fill_speckled_holes(depth: &mut [f32], width: usize, height: usize) -> us
             if valid(source[k]) {
                 continue;
             }
-            let r = SPECKLE_RADIUS;
             if (islands_in(x - r, y - r, x + r, y + r) as usize) < SPECKLE_MIN_RETURNS {
                 continue;
             }
             near.clear();
-            for dy in -SPECKLE_RADIUS..=SPECKLE_RADIUS {
-                for dx in -SPECKLE_RADIUS..=SPECKLE_RADIUS {
+            for dy in -r..=r {
+                for dx in -r..=r {
                     let (nx, ny) = (x + dx, y + dy);
                     if dx == 0 || dy == 0 || nx < 0 || ny < 0 || nx >= w || ny >= h {
                         continue;

@@ -151,9 +151,9 @@ pub fn sweep(
     // At least half a cell thick, so narrow jaws on a coarse map still see
     // something, and a cell thick where that stays within half a cell of the
     // jaw's outer face (a cell centred there may hold what the jaw meets).
-    // Always a full cell beyond `s_in` (the blind margin) reached past the jaw into a
-    // neighbour across a gap the jaw fits: timber packs 0.34 m apart under
-    // 0.18 m cells got no grasp. Hold depth, seeds 11–16 (test splits), 2119
+    // Always a full cell beyond `s_in` (the blind margin) reached past the
+    // jaw into a neighbour across a gap the jaw fits: timber packs 0.34 m
+    // apart under 0.18 m cells got no grasp. Hold depth, seeds 11–16 (test splits), 2119
     // → 2122, none lost; hold rgbd and bench (seeds 11–13) unchanged. Half a
     // cell past the jaw's face at every opening lost 8 of hold depth's 2250.
     let jaw_face = half_open + thickness;
