@@ -1536,7 +1536,7 @@ fn judge(frames: &[sim::Frame], sensor: bool, margin: f64, label: &str) -> Tally
         }
         if let Some(o) = picked_object(&f.scene, g, margin).filter(|_| g.kind == GraspKind::Pick) {
             t.picks += 1;
-            if !f.scene.objects.iter().any(|q| q.supported_by == Some(o.id)) {
+            if !f.scene.carries_load(o) {
                 t.free_top += 1;
             }
             if let Some(w) = true_width(o, g.closing_axis) {

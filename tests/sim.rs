@@ -257,6 +257,7 @@ fn floor_of(scene: &Scene) -> f64 {
 fn objects_rest_without_interpenetration() {
     let mut rng = Rng::new(3);
     let mut stacked = 0;
+    let mut valley_coils = 0;
     for frame in sample_scenes() {
         let scene = &frame.scene;
         let objects: Vec<&SceneObject> = scene
@@ -302,29 +303,48 @@ fn objects_rest_without_interpenetration() {
                 }
                 Some(s) => {
                     stacked += 1;
-                    let support = objects
-                        .iter()
-                        .find(|o| o.id == s)
-                        .expect("the support is in the scene");
-                    // In contact: lowered by 1 cm, some of the object reaches into its support.
-                    let touching = pts
-                        .iter()
-                        .any(|p| object_sdf(support, &(p - Vector3::new(0.0, 0.0, 0.01))) < 0.0);
-                    assert!(
-                        touching,
-                        "{} {} does not rest on {} {}",
-                        a.class, a.id, support.class, support.id
-                    );
-                    assert!(
-                        a.pose.translation[2] > support.pose.translation[2],
-                        "{} is above its support",
-                        a.class
-                    );
+                    for &s in std::iter::once(&s).chain(&a.also_supported_by) {
+                        let support = objects
+                            .iter()
+                            .find(|o| o.id == s)
+                            .expect("the support is in the scene");
+                        // In contact: lowered by 1 cm, some of the object reaches into its support.
+                        let touching = pts.iter().any(|p| {
+                            object_sdf(support, &(p - Vector3::new(0.0, 0.0, 0.01))) < 0.0
+                        });
+                        assert!(
+                            touching,
+                            "{} {} does not rest on {} {}",
+                            a.class, a.id, support.class, support.id
+                        );
+                        assert!(
+                            a.pose.translation[2] > support.pose.translation[2],
+                            "{} is above its support",
+                            a.class
+                        );
+                    }
+                    if a.class == "steel_coil" && a.variant.as_deref() == Some("lying") {
+                        valley_coils += 1;
+                        assert_eq!(
+                            a.also_supported_by.len(),
+                            1,
+                            "a stacked lying coil lies in the valley of two"
+                        );
+                    }
                 }
+            }
+            if a.supported_by.is_none() {
+                assert!(
+                    a.also_supported_by.is_empty(),
+                    "{} {} has a second support but no first",
+                    a.class,
+                    a.id
+                );
             }
         }
     }
     assert!(stacked >= 8, "only {stacked} stacked objects");
+    assert!(valley_coils >= 1, "no coil in a valley among the samples");
 }
 
 #[test]

@@ -20,6 +20,7 @@ pub fn rule_colour(rule: &str) -> Rgb<u8> {
         "collision" => Rgb([40, 80, 250]),
         "outside_hatch" => Rgb([170, 60, 230]),
         "bite" => Rgb([140, 90, 40]),
+        "carries_load" => Rgb([255, 255, 255]),
         _ => Rgb([250, 90, 200]),
     }
 }

@@ -23,6 +23,9 @@
 //!    coaming to their tips) and while closing (the jaws sweeping in to the
 //!    target), neither jaw enters a neighbour, the floor, a hold wall or the
 //!    deck and coaming (every jaw corner stays inside the hatch opening).
+//! 7. `carries_load`: nothing rests on the target. Lifting a load another
+//!    lies on drops or drags that one (a bottom coil of a pyramid, whose
+//!    exposed half a grasp centre can land on); loads come off from the top.
 //!
 //! The width, depth and collision rules allow a contact slack of
 //! [`contact_tol`]: 10 mm, or a tenth of the finger depth when that is less
@@ -82,6 +85,7 @@ pub enum Rule {
     Collision,
     OutsideHatch,
     Bite,
+    CarriesLoad,
 }
 
 impl Rule {
@@ -96,6 +100,7 @@ impl Rule {
             Rule::Collision => "collision",
             Rule::OutsideHatch => "outside_hatch",
             Rule::Bite => "bite",
+            Rule::CarriesLoad => "carries_load",
         }
     }
 }
@@ -379,6 +384,9 @@ fn judge_pick(scene: &Scene, g: &Grasp) -> Verdict {
     if collides(scene, target, g, gripper, z_tip, extent, opening) {
         failed.push(Rule::Collision);
     }
+    if scene.carries_load(target) {
+        failed.push(Rule::CarriesLoad);
+    }
     Verdict {
         failed,
         target: Some(target.id),
@@ -578,11 +586,7 @@ const ORACLE_OFFSETS: [f64; 5] = [-0.15, -0.075, 0.0, 0.075, 0.15];
 pub fn oracle_pick(scene: &Scene) -> Option<Grasp> {
     let gripper = &scene.gripper;
     for target in scene.objects.iter().filter(|o| o.heap.is_none()) {
-        if scene
-            .objects
-            .iter()
-            .any(|q| q.supported_by == Some(target.id))
-        {
+        if scene.carries_load(target) {
             continue;
         }
         let profile = extent_profile(target);
@@ -682,6 +686,7 @@ mod tests {
         );
         o.id = 1;
         o.supported_by = None;
+        o.also_supported_by.clear();
         o.stack_level = 0;
         scene.objects = vec![o];
         for (k, mut e) in extra.into_iter().enumerate() {
@@ -798,6 +803,34 @@ mod tests {
         assert!(v.failed.contains(&Rule::Collision), "{:?}", v.failed);
         // Closing along x instead keeps the jaws clear of it.
         let v = judge(&crate_scene(vec![nb]), &pick(0.0, 0.0, [1.0, 0.0], 2.0));
+        assert!(v.success(), "{:?}", v.failed);
+    }
+
+    #[test]
+    fn a_load_another_rests_on_fails_carries_load_through_either_support_key() {
+        let scene = crate_scene(vec![]);
+        // A 1 × 1.2 × 0.5 m box lying on the crate's right end, clear of the
+        // jaws closing along y at the crate's centre (they span x ±0.2 m).
+        let mut on_top = scene.objects[0].clone();
+        on_top.size = [1.0, 1.2, 0.5];
+        on_top.pose = crate::camera::RigidTransform::from_parts(
+            &Matrix3::identity(),
+            &Vector3::new(0.9, 0.0, 1.25),
+        );
+        on_top.stack_level = 1;
+        let g = pick(0.0, 0.0, [0.0, 1.0], 1.2);
+        let mut resting = on_top.clone();
+        resting.supported_by = Some(1);
+        let v = judge(&crate_scene(vec![resting]), &g);
+        assert_eq!(v.failed, vec![Rule::CarriesLoad]);
+        // A second support (a coil in the valley of two) counts the same.
+        let mut in_valley = on_top.clone();
+        in_valley.supported_by = Some(7);
+        in_valley.also_supported_by = vec![1];
+        let v = judge(&crate_scene(vec![in_valley]), &g);
+        assert_eq!(v.failed, vec![Rule::CarriesLoad]);
+        // Resting on nothing recorded, the same geometry passes.
+        let v = judge(&crate_scene(vec![on_top]), &g);
         assert!(v.success(), "{:?}", v.failed);
     }
 

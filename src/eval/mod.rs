@@ -153,7 +153,7 @@ pub fn has_reachable_load(scene: &sim::scene::Scene) -> bool {
         if o.heap.is_some() {
             return true;
         }
-        if scene.objects.iter().any(|q| q.supported_by == Some(o.id)) {
+        if scene.carries_load(o) {
             return false;
         }
         let r = o.pose.rotation_matrix();

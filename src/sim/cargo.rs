@@ -301,6 +301,8 @@ struct Member {
     level: u32,
     /// Index in the group of the member this one rests on.
     support: Option<usize>,
+    /// A second member it rests on (the valley of two coils).
+    second_support: Option<usize>,
     yaw: f64,
 }
 
@@ -320,6 +322,7 @@ pub fn lay_out_group(
         centre: Vector3::new(x, y, t.height / 2.0),
         level: 0,
         support: None,
+        second_support: None,
         yaw: 0.0,
         t,
     };
@@ -353,6 +356,7 @@ pub fn lay_out_group(
                 centre: Vector3::new(0.0, 0.0, r + rise),
                 level: 1,
                 support: Some(0),
+                second_support: Some(1),
                 yaw: 0.0,
                 t: base,
             });
@@ -377,6 +381,7 @@ pub fn lay_out_group(
                     centre: Vector3::new(x, y, z + t.height / 2.0),
                     level: i as u32,
                     support: i.checked_sub(1),
+                    second_support: None,
                     yaw,
                     t: t.clone(),
                 });
@@ -403,6 +408,11 @@ pub fn lay_out_group(
                 size: m.t.size,
                 stack_level: m.level,
                 supported_by: m.support.map(|s| first_id + s as u16),
+                also_supported_by: m
+                    .second_support
+                    .map(|s| first_id + s as u16)
+                    .into_iter()
+                    .collect(),
                 material: m.t.material,
                 inner_diameter: m.t.inner_diameter,
                 variant: m.t.variant.map(str::to_string),

@@ -226,6 +226,7 @@ fn bulk_heap(rng: &mut Rng, s: &HoldStructure) -> SceneObject {
         size: [2.0 * hx, 2.0 * s.hold.max[1], top],
         stack_level: 0,
         supported_by: None,
+        also_supported_by: Vec::new(),
         material,
         inner_diameter: None,
         variant: Some(name.to_string()),

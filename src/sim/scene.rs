@@ -149,6 +149,11 @@ pub struct SceneObject {
     /// The id of the object this one rests on, if any.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub supported_by: Option<u16>,
+    /// Further objects this one rests on besides `supported_by`: a coil in
+    /// the valley of two lies on both. A separate key keeps `supported_by`
+    /// as CONTRACT.md has it, and scene files without this key mean none.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub also_supported_by: Vec<u16>,
     /// Surface material, which drives texture, specularity and sensor holes.
     pub material: Material,
     /// Bore diameter for tubes, nuts and gears.
@@ -200,6 +205,20 @@ pub enum Material {
     Grain,
     Sand,
     Brass,
+}
+
+impl SceneObject {
+    /// Whether this object rests on object `id`.
+    pub fn rests_on(&self, id: u16) -> bool {
+        self.supported_by == Some(id) || self.also_supported_by.contains(&id)
+    }
+}
+
+impl Scene {
+    /// Whether another object rests on `o`: lifting `o` would drop or drag it.
+    pub fn carries_load(&self, o: &SceneObject) -> bool {
+        self.objects.iter().any(|q| q.rests_on(o.id))
+    }
 }
 
 impl Material {
