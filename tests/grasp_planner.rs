@@ -1100,6 +1100,19 @@ fn assert_eval_attempt_passes(
     );
 }
 
+/// Sacks side by side from the eval (hold seeds 12, 15 and 16, sensor
+/// depth): under σ of 3–8 cm a 0.2 m sack's top-layer widths differ by a few
+/// per cent at random across yaws, and the near tie between yaws went to a
+/// closing 23° off the sack's faces, narrower by noise (`axis`). In such a
+/// tie the convex hull's face directions now win; the top grasp passes the
+/// eval's judge in all three.
+#[test]
+fn sacks_side_by_side_from_the_eval_are_closed_on_a_face_in_a_near_tie() {
+    for (seed, k) in [(12, 107), (15, 332), (16, 332)] {
+        assert_eval_attempt_passes(seed, k, |o| assert_eq!(o.class, "sack"));
+    }
+}
+
 /// Eval scenes whose pipe bundles stand side by side (hold seeds 11 and 15,
 /// sensor depth; `quaygrasp eval --scenario hold --seed S --mode depth`):
 /// under σ of 4–9 cm on 0.12–0.2 m cells, the cells of the gap beside a
