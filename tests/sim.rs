@@ -370,6 +370,50 @@ fn scene_json_round_trips() {
     }
 }
 
+/// A valley coil writes its second support under its own key, and scene
+/// files written before that key existed (or by other tools) still parse,
+/// meaning one support at most.
+#[test]
+fn a_second_support_has_its_own_optional_key_in_scene_json() {
+    let spec = SceneSpec {
+        class: Some("steel_coil".into()),
+        arrangement: Some(Arrangement::Stacked),
+        groups: Some(1),
+        bulk: Some(false),
+        ..Default::default()
+    };
+    let scene = (0..40)
+        .map(|i| sim::generate_scene(Scenario::Hold, 5, i, 160, 120, &spec))
+        .find(|s| s.objects.iter().any(|o| !o.also_supported_by.is_empty()))
+        .expect("a coil pyramid among 40 stacked coil scenes");
+    let mut v = serde_json::to_value(&scene).unwrap();
+    let top = v["objects"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .position(|o| o.get("also_supported_by").is_some())
+        .unwrap();
+    let (first, second) = (
+        v["objects"][top]["supported_by"].as_u64().unwrap(),
+        v["objects"][top]["also_supported_by"][0].as_u64().unwrap(),
+    );
+    assert_ne!(first, second);
+    for o in v["objects"].as_array_mut().unwrap() {
+        o.as_object_mut().unwrap().remove("also_supported_by");
+    }
+    let old: Scene = serde_json::from_value(v).unwrap();
+    assert!(old.objects.iter().all(|o| o.also_supported_by.is_empty()));
+    assert_eq!(old.objects[top].supported_by, Some(first as u16));
+    // The bottom coil the old form leaves out carries a load only in the new form.
+    let bottom = scene
+        .objects
+        .iter()
+        .find(|o| o.id == second as u16)
+        .unwrap();
+    assert!(scene.carries_load(bottom));
+    assert!(!old.carries_load(bottom));
+}
+
 #[test]
 fn scenes_stay_in_the_documented_ranges() {
     let mut classes = std::collections::HashSet::new();
