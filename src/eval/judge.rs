@@ -788,14 +788,8 @@ mod tests {
 
     #[test]
     fn a_neighbour_in_the_jaws_path_fails_collision() {
-        let scene = crate_scene(vec![]);
-        let mut nb = scene.objects[0].clone();
-        nb.size = [2.0, 0.6, 1.0];
         // Its face 0.05 m from the crate's: the 0.15 m jaw cannot pass.
-        nb.pose = crate::camera::RigidTransform::from_parts(
-            &Matrix3::identity(),
-            &Vector3::new(0.0, 0.95, 0.5),
-        );
+        let nb = solid_box(&crate_scene(vec![]), [0.0, 0.95, 0.5], [2.0, 0.6, 1.0]);
         let v = judge(
             &crate_scene(vec![nb.clone()]),
             &pick(0.0, 0.0, [0.0, 1.0], 1.2),
@@ -808,15 +802,9 @@ mod tests {
 
     #[test]
     fn a_load_another_rests_on_fails_carries_load_through_either_support_key() {
-        let scene = crate_scene(vec![]);
         // A 1 × 1.2 × 0.5 m box lying on the crate's right end, clear of the
         // jaws closing along y at the crate's centre (they span x ±0.2 m).
-        let mut on_top = scene.objects[0].clone();
-        on_top.size = [1.0, 1.2, 0.5];
-        on_top.pose = crate::camera::RigidTransform::from_parts(
-            &Matrix3::identity(),
-            &Vector3::new(0.9, 0.0, 1.25),
-        );
+        let mut on_top = solid_box(&crate_scene(vec![]), [0.9, 0.0, 1.25], [1.0, 1.2, 0.5]);
         on_top.stack_level = 1;
         let g = pick(0.0, 0.0, [0.0, 1.0], 1.2);
         let mut resting = on_top.clone();
@@ -834,15 +822,18 @@ mod tests {
         assert!(v.success(), "{:?}", v.failed);
     }
 
+    /// An axis-aligned box of `size` centred at `centre`, shaped like the crate otherwise.
+    fn solid_box(scene: &Scene, centre: [f64; 3], size: [f64; 3]) -> SceneObject {
+        let mut b = scene.objects[0].clone();
+        b.size = size;
+        b.pose =
+            crate::camera::RigidTransform::from_parts(&Matrix3::identity(), &Vector3::from(centre));
+        b
+    }
+
     /// A box `size` (1 m tall) standing at (x, y) beside the crate.
     fn neighbour(scene: &Scene, x: f64, y: f64, size: [f64; 2]) -> SceneObject {
-        let mut nb = scene.objects[0].clone();
-        nb.size = [size[0], size[1], 1.0];
-        nb.pose = crate::camera::RigidTransform::from_parts(
-            &Matrix3::identity(),
-            &Vector3::new(x, y, 0.5),
-        );
-        nb
+        solid_box(scene, [x, y, 0.5], [size[0], size[1], 1.0])
     }
 
     #[test]
