@@ -21,7 +21,7 @@ use common::judge::{on_real_object, picked_object, true_width};
 use nalgebra::{Point3, Vector3};
 use quaygrasp::camera::{CameraModel, RigidTransform};
 use quaygrasp::eval::has_reachable_load;
-use quaygrasp::grasp::collision::{sweep, JawBox};
+use quaygrasp::grasp::collision::{sweep, CellPoints, JawBox};
 use quaygrasp::grasp::fit::{fit_plane, pca_xy, rotate, tool_quaternion, Moments};
 use quaygrasp::grasp::heightmap::{HeightMap, Rect};
 use quaygrasp::grasp::{
@@ -281,6 +281,70 @@ fn jaw_box_through_the_coaming_is_rejected() {
     assert!(outside[1].workspace_clearance(&ws) > 0.0);
 }
 
+/// A neighbour's edge in a coarse cell centred in the jaw's path: the cell's
+/// maximum blocks the jaw, its points (all beyond the jaw's outer face) do
+/// not; a point inside the jaw's footprint does, whichever cell holds it.
+#[test]
+fn an_exact_sweep_counts_the_points_inside_the_jaw_not_whole_cells() {
+    // 0.2 m cells; the object's face at x = 1.02 (centre 0.52, half width
+    // 0.5), the jaw 0.1 m thick from x = 1.12 (opening 1.2) to its outer face
+    // at 1.22; the blind margin is 0.1 m.
+    let mut hm = HeightMap::new(0.0, 0.0, 0.2, 20, 10).unwrap();
+    let neighbour_at = |x: f32| {
+        let mut cloud = quaygrasp::grasp::cloud::Cloud::default();
+        for k in 0..20 {
+            cloud.x.push(x + 0.005 * k as f32);
+            cloud.y.push(1.0 + 0.01 * k as f32);
+            cloud.z.push(0.8);
+            cloud.pixel.push(k);
+            cloud.measured.push(true);
+        }
+        cloud
+    };
+    // The neighbour's face at x = 1.25, in the cell spanning 1.2–1.4 whose
+    // centre (1.3) lies in the sweep's cell region (it reaches up to half a
+    // cell past the jaw's outer face, to 1.32 here).
+    let beyond = neighbour_at(1.25);
+    let point_cell: Vec<u32> = (0..beyond.len())
+        .map(|i| hm.cell_of(beyond.x[i] as f64, beyond.y[i] as f64).unwrap() as u32)
+        .collect();
+    for (i, &k) in point_cell.iter().enumerate() {
+        hm.insert(k as usize, beyond.z[i], true);
+    }
+    let run = |cloud: &quaygrasp::grasp::cloud::Cloud, cells: &[u32], exact: bool| {
+        let pts = CellPoints::new(hm.len(), cells, cloud, |_, _| true);
+        sweep(
+            &hm,
+            [0.52, 1.1],
+            [1.0, 0.0],
+            0.5,
+            0.6,
+            0.1,
+            0.3,
+            0.1,
+            0.0,
+            None,
+            exact.then_some((&pts, 0.0)),
+        )
+        .max_top
+    };
+    assert_eq!(
+        run(&beyond, &point_cell, false),
+        0.8,
+        "the cell's maximum blocks"
+    );
+    assert!(
+        run(&beyond, &point_cell, true) < 0.0,
+        "its points lie beyond the jaw"
+    );
+    // The same neighbour 0.1 m closer, inside the jaw's footprint.
+    let inside = neighbour_at(1.15);
+    let cells: Vec<u32> = (0..inside.len())
+        .map(|i| hm.cell_of(inside.x[i] as f64, inside.y[i] as f64).unwrap() as u32)
+        .collect();
+    assert_eq!(run(&inside, &cells, true), 0.8);
+}
+
 #[test]
 fn jaw_box_meeting_a_wall_in_the_height_map_collides() {
     // A 4 m × 4 m map at 5 cm with a 3 m "wall" along x ≥ 3.
@@ -309,6 +373,7 @@ fn jaw_box_meeting_a_wall_in_the_height_map_collides() {
         0.0,
         0.0,
         None,
+        None,
     );
     assert_eq!(s.max_top, 3.0);
     assert_eq!(s.unknown, 0);
@@ -322,6 +387,7 @@ fn jaw_box_meeting_a_wall_in_the_height_map_collides() {
         0.3,
         0.0,
         0.0,
+        None,
         None,
     );
     assert_eq!(s.max_top, 0.0);
@@ -1098,6 +1164,23 @@ fn assert_eval_attempt_passes(
         verdict.failed,
         top.width
     );
+}
+
+/// Loads side by side from the eval (hold seeds 14 and 16, sensor depth):
+/// under 0.13–0.16 m cells, the cell centred in a jaw's path held the
+/// neighbour's top though the neighbour's points lay beyond the jaw's outer
+/// face, and the jaws found no room (timber packs, `no_grasp`) or met it
+/// (a pipe bundle, `collision`). The sweep now tests the points inside the
+/// jaw's exact footprint; the top grasp passes the eval's judge in all three.
+#[test]
+fn loads_side_by_side_from_the_eval_are_swept_by_their_points_not_whole_cells() {
+    for (seed, k, class) in [
+        (16, 194, "timber_pack"),
+        (16, 219, "timber_pack"),
+        (14, 216, "pipe_bundle"),
+    ] {
+        assert_eval_attempt_passes(seed, k, |o| assert_eq!(o.class, class));
+    }
 }
 
 /// Sacks side by side from the eval (hold seeds 12, 15 and 16, sensor

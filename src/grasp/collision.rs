@@ -8,6 +8,7 @@
 //! reaches the cargo through the hatch, so every jaw corner must stay inside
 //! the opening.
 
+use super::cloud::Cloud;
 use super::heightmap::{HeightMap, Rect, UNKNOWN};
 use super::{DepthImage, Workspace};
 use crate::camera::CameraModel;
@@ -116,6 +117,52 @@ impl Visibility<'_> {
     }
 }
 
+/// The obstacle points under each foreground cell (standing clear of the
+/// floor), for sweeps that test the jaws' exact footprint: a cell 0.12–0.2 m
+/// wide whose centre lies in the jaw's path may hold a neighbour only in the
+/// part beyond the jaw's outer face, and one centred outside may reach into it.
+pub struct CellPoints<'a> {
+    /// Per cell, the offset of its points in `idx` (one entry more than cells).
+    start: Vec<u32>,
+    /// Point indices into `cloud`, grouped by cell.
+    idx: Vec<u32>,
+    cloud: &'a Cloud,
+}
+
+impl<'a> CellPoints<'a> {
+    /// Groups the points `keep` accepts by their cell (`point_cell`, `u32::MAX`
+    /// for none); `cells` is the map's cell count.
+    pub fn new(
+        cells: usize,
+        point_cell: &[u32],
+        cloud: &'a Cloud,
+        keep: impl Fn(usize, usize) -> bool,
+    ) -> Self {
+        let mut start = vec![0u32; cells + 1];
+        for (i, &k) in point_cell.iter().enumerate() {
+            if k != u32::MAX && keep(i, k as usize) {
+                start[k as usize + 1] += 1;
+            }
+        }
+        for k in 0..cells {
+            start[k + 1] += start[k];
+        }
+        let mut fill = start.clone();
+        let mut idx = vec![0u32; start[cells] as usize];
+        for (i, &k) in point_cell.iter().enumerate() {
+            if k != u32::MAX && keep(i, k as usize) {
+                idx[fill[k as usize] as usize] = i as u32;
+                fill[k as usize] += 1;
+            }
+        }
+        CellPoints { start, idx, cloud }
+    }
+
+    fn of(&self, k: usize) -> &[u32] {
+        &self.idx[self.start[k] as usize..self.start[k + 1] as usize]
+    }
+}
+
 /// What the jaws meet while they open around an object, descend and close.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Sweep {
@@ -133,6 +180,16 @@ pub struct Sweep {
 /// object's own edge. `grow_out` widens the region outwards and sideways,
 /// for clearance tests. With `seen`, unknown cells proven free at height
 /// `seen.1` do not count as unknown.
+///
+/// With `exact` (the obstacle points by cell, and a lateral slack), a cell
+/// standing clear of the floor counts by its points inside the jaw's own
+/// footprint, from the blind margin to the outer face and `slack` wider,
+/// wherever the cell's centre lies; floor and unknown cells count as above.
+/// Under 0.12–0.2 m cells a neighbour across a 0.15–0.35 m gap filled the
+/// cell centred in the jaw's path with its top, though its points lay beyond
+/// the jaw: timber packs and pipe bundles side by side got no grasp, or one
+/// gripped short (hold depth 2128 → 2133, rgbd 2117 → 2126 of 2250, seeds
+/// 11–16).
 #[allow(clippy::too_many_arguments)]
 pub fn sweep(
     hm: &HeightMap,
@@ -145,6 +202,7 @@ pub fn sweep(
     blind: f64,
     grow_out: f64,
     seen: Option<(&Visibility, f64)>,
+    exact: Option<(&CellPoints, f64)>,
 ) -> Sweep {
     let c = hm.cell;
     let s_in = half_width + blind;
@@ -169,15 +227,42 @@ pub fn sweep(
         unknown: 0,
     };
     for sign in [1.0, -1.0] {
+        let ax = [sign * axis[0], sign * axis[1]];
         let r = Rect {
             centre,
-            axis: [sign * axis[0], sign * axis[1]],
+            axis: ax,
             s_range: (s_in, s_out),
             t_range: (-half_t, half_t),
         };
+        if let Some((pts, m)) = exact {
+            // Foreground cells: their points inside the jaw's own footprint
+            // (from the blind margin to the outer face, `m` wider for the
+            // points' lateral noise), wherever the cell's centre lies.
+            let (s1, t1) = (jaw_face + m + grow_out, jaw_width / 2.0 + m + grow_out);
+            let wide = Rect {
+                centre,
+                axis: ax,
+                s_range: (s_in - c / 2.0, s1 + c / 2.0),
+                t_range: (-t1 - c / 2.0, t1 + c / 2.0),
+            };
+            let cl = pts.cloud;
+            hm.for_cells_in(&wide, |k| {
+                for &i in pts.of(k) {
+                    let i = i as usize;
+                    let (dx, dy) = (cl.x[i] as f64 - centre[0], cl.y[i] as f64 - centre[1]);
+                    let s = dx * ax[0] + dy * ax[1];
+                    let t = -dx * ax[1] + dy * ax[0];
+                    if s >= s_in && s <= s1 && t.abs() <= t1 {
+                        out.max_top = out.max_top.max(cl.z[i]);
+                    }
+                }
+            });
+        }
         hm.for_cells_in(&r, |k| {
             out.cells += 1;
-            if hm.known(k) {
+            if exact.is_some_and(|(pts, _)| !pts.of(k).is_empty()) {
+                // Judged by its points above.
+            } else if hm.known(k) {
                 out.max_top = out.max_top.max(hm.top[k]);
             } else {
                 let free = seen.is_some_and(|(vis, z)| {

@@ -447,6 +447,8 @@ pub(crate) struct Context<'a> {
     /// background cell (not clear of the floor by the foreground threshold)
     /// lowered to the floor's surface ([`obstacle_map`]).
     pub obstacles: &'a HeightMap,
+    /// The obstacle map's foreground points by cell, for exact jaw sweeps.
+    pub obstacle_points: &'a collision::CellPoints<'a>,
     /// The fitted floor plane.
     pub floor: fit::PlaneFit,
     /// Segments and objects.
@@ -707,6 +709,12 @@ pub fn plan(req: &PlanRequest) -> PlanOutput {
     };
     let seg = segment::segment(&hm, &h, &seg_params);
     let obstacles = obstacle_map(&hm, &h, seg_params.min_height, &cloud, &point_cell);
+    // Points of cells clear of the floor (on fused frames, measured ones only,
+    // as in the obstacle map).
+    let fused = hm.count.iter().zip(&hm.measured).any(|(c, m)| c != m);
+    let obstacle_points = collision::CellPoints::new(hm.len(), &point_cell, &cloud, |i, k| {
+        h[k] != UNKNOWN && h[k] > seg_params.min_height && (!fused || cloud.measured[i])
+    });
     let params = Params {
         cell,
         sigma,
@@ -739,6 +747,7 @@ pub fn plan(req: &PlanRequest) -> PlanOutput {
         point_cell: &point_cell,
         hm: &hm,
         obstacles: &obstacles,
+        obstacle_points: &obstacle_points,
         floor: floor.plane,
         seg: &seg,
         params,
