@@ -3,7 +3,9 @@
 //! Each jaw is a box: `jaw_width` across the closing axis, `jaw_thickness`
 //! along it, reaching from the fingertips up past the object's top. Moving
 //! straight down, a jaw meets exactly the highest point below its footprint,
-//! so against a height map the check is a maximum over the footprint. The
+//! so against a height map the check is a maximum over the footprint; beside
+//! a load, where gaps are narrower than the map's cells, the sweep takes that
+//! maximum over the obstacle points inside the footprint ([`CellPoints`]). The
 //! hold's walls and the hatch coaming are checked analytically: the tool
 //! reaches the cargo through the hatch, so every jaw corner must stay inside
 //! the opening.
