@@ -12,6 +12,7 @@
 
 use super::cloud::Cloud;
 use super::heightmap::{HeightMap, Rect, UNKNOWN};
+use super::segment::NONE;
 use super::{DepthImage, Workspace};
 use crate::camera::CameraModel;
 use nalgebra::Point3;
@@ -132,7 +133,7 @@ pub struct CellPoints<'a> {
 }
 
 impl<'a> CellPoints<'a> {
-    /// Groups the points `keep` accepts by their cell (`point_cell`, `u32::MAX`
+    /// Groups the points `keep` accepts by their cell (`point_cell`, [`NONE`]
     /// for none); `cells` is the map's cell count.
     pub fn new(
         cells: usize,
@@ -142,7 +143,7 @@ impl<'a> CellPoints<'a> {
     ) -> Self {
         let mut start = vec![0u32; cells + 1];
         for (i, &k) in point_cell.iter().enumerate() {
-            if k != u32::MAX && keep(i, k as usize) {
+            if k != NONE && keep(i, k as usize) {
                 start[k as usize + 1] += 1;
             }
         }
@@ -152,7 +153,7 @@ impl<'a> CellPoints<'a> {
         let mut fill = start.clone();
         let mut idx = vec![0u32; start[cells] as usize];
         for (i, &k) in point_cell.iter().enumerate() {
-            if k != u32::MAX && keep(i, k as usize) {
+            if k != NONE && keep(i, k as usize) {
                 idx[fill[k as usize] as usize] = i as u32;
                 fill[k as usize] += 1;
             }

@@ -708,10 +708,12 @@ pub fn plan(req: &PlanRequest) -> PlanOutput {
         tool_digs,
     };
     let seg = segment::segment(&hm, &h, &seg_params);
-    let obstacles = obstacle_map(&hm, &h, seg_params.min_height, &cloud, &point_cell);
+    // Fused frames (prediction filling the sensor's holes): the jaws meet only
+    // what the sensor measured.
+    let fused = hm.count.iter().zip(&hm.measured).any(|(c, m)| c != m);
+    let obstacles = obstacle_map(&hm, &h, seg_params.min_height, fused, &cloud, &point_cell);
     // Points of cells clear of the floor (on fused frames, measured ones only,
     // as in the obstacle map).
-    let fused = hm.count.iter().zip(&hm.measured).any(|(c, m)| c != m);
     let obstacle_points = collision::CellPoints::new(hm.len(), &point_cell, &cloud, |i, k| {
         h[k] != UNKNOWN && h[k] > seg_params.min_height && (!fused || cloud.measured[i])
     });
@@ -806,7 +808,7 @@ pub fn plan(req: &PlanRequest) -> PlanOutput {
 /// a bench, a low pallet in a hold). The plane itself, fitted to those maxima,
 /// stands ~0.8σ up, which a drill bit 3σ tall cannot spare.
 ///
-/// On fused frames (the model's prediction filling the sensor's holes) the
+/// On fused frames (`fused`: the model's prediction filling the sensor's holes) the
 /// jaws meet only what the sensor measured: a cell's highest measured point,
 /// and unknown where it holds filled-in depth alone, as on the sensor alone.
 /// The holes cluster at depth edges beside loads, where a prediction smooth
@@ -816,11 +818,11 @@ fn obstacle_map(
     hm: &HeightMap,
     h: &[f32],
     min_height: f32,
+    fused: bool,
     cloud: &cloud::Cloud,
     point_cell: &[u32],
 ) -> HeightMap {
     let mut out = hm.clone();
-    let fused = hm.count.iter().zip(&hm.measured).any(|(c, m)| c != m);
     if fused {
         // Observed cells restart from their measured points only.
         for k in 0..out.len() {
