@@ -1183,6 +1183,17 @@ fn loads_side_by_side_from_the_eval_are_swept_by_their_points_not_whole_cells() 
     }
 }
 
+/// Loads stowed near the hatch's edge from the eval (hold seed 14, a sack
+/// alone and a stack of cotton bales, sensor depth): with the full lateral
+/// clearance a jaw left the hatch opening and the load got no grasp. The jaws
+/// now open with less clearance there; the top grasp passes the eval's judge.
+#[test]
+fn loads_near_the_hatch_edge_from_the_eval_are_gripped_with_less_clearance() {
+    for (seed, k, class) in [(14, 106, "sack"), (14, 348, "bale")] {
+        assert_eval_attempt_passes(seed, k, |o| assert_eq!(o.class, class));
+    }
+}
+
 /// Sacks side by side from the eval (hold seeds 12, 15 and 16, sensor
 /// depth): under σ of 3–8 cm a 0.2 m sack's top-layer widths differ by a few
 /// per cent at random across yaws, and the near tie between yaws went to a

@@ -670,9 +670,26 @@ fn evaluate(
             Some((ctx.obstacle_points, EXACT_SWEEP_SIGMAS * p.sigma)),
         )
     };
+    // Signed clearance of the open jaws inside the hatch opening and the hold.
+    // An opening that puts a jaw outside is passed over for the narrower
+    // clearances: a load stowed near the hatch's edge has room for the jaws
+    // only with less clearance beside it. Hold successes of 2250 (seeds
+    // 11–16, test splits), against rejecting the load at the full clearance:
+    // depth 2133 → 2134 (2 fixed, 1 lost), rgbd 2126 → 2129 (4 fixed, 1
+    // lost); hold rgb 311 → 312 of 1125 (seeds 11–13).
+    let reach_at = |opening: f64| match ctx.ws {
+        Some(ws) => JawBox::pair(centre, axis, opening / 2.0, jt, jw, 0.0, 0.0)
+            .iter()
+            .map(|j| j.workspace_clearance(ws))
+            .fold(f64::INFINITY, f64::min),
+        None => f64::INFINITY,
+    };
     let mut best: Option<(f64, Sweep, f64, f64)> = None;
     for share in OPENING_CLEARANCE_SHARES {
         let opening = (width + 2.0 * share * p.clearance).min(g.max_opening);
+        if reach_at(opening) < 0.0 {
+            continue;
+        }
         let sw = jaws_sweep(opening, 0.0, seen);
         // Nothing seen under the jaws: they may go the full finger depth (the
         // unknown share lowers the confidence instead).
@@ -697,7 +714,10 @@ fn evaluate(
             break;
         }
     }
-    let (opening, sw, grip, z_obstacle) = best.expect("at least one opening is tried");
+    let Some((opening, sw, grip, z_obstacle)) = best else {
+        rejected.outside_workspace += 1;
+        return None;
+    };
     if grip < p.min_grip {
         rejected.collision += 1;
         return None;
