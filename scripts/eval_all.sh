@@ -16,12 +16,13 @@ start=$(date +%s)
 for scenario in bench hold; do
     scenes=135; [[ $scenario == hold ]] && scenes=375
     for mode in rgb rgbd depth; do
-        # Five times as many calibration scenes as test scenes: the isotonic fit's own
-        # noise was most of the ECE (hold depth 0.064 with 1x, 0.043 with 3x), and with 3x
-        # the hold depth split's success rate still sat 4 points from the test split's
-        # (81.6 vs 85.6 %; 82.1 % with 5x, so the test split is the lucky one).
+        # 1875 calibration scenes for every run, five times the hold's test split: the
+        # isotonic fit's own noise was most of the ECE (hold depth 0.064 with 1x, 0.043
+        # with 3x). It is the calibration split's size that sets that noise, not its
+        # ratio to the test split, so the bench gets as many as the hold: with five times
+        # its 135 (675), bench ECE over seeds 11-14 was 0.023-0.051, with 1875 0.009-0.048.
         target/release/quaygrasp eval --scenario "$scenario" --scenes "$scenes" --seed 11 \
-            --calibration-scenes $((5 * scenes)) \
+            --calibration-scenes 1875 \
             --mode "$mode" --out "$OUT/${scenario}_${mode}"
     done
 done
