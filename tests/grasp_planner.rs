@@ -1194,6 +1194,18 @@ fn loads_near_the_hatch_edge_from_the_eval_are_gripped_with_less_clearance() {
     }
 }
 
+/// Loads of nearly one height stowed 7–18 cm apart, from the eval (hold seeds
+/// 15 and 16, sensor depth): cells straddling the gap took the loads' tops,
+/// so the two tops were one layer and the jaws closed on its middle, in the
+/// gap (`stable`). The layer's points thin out to nothing along the gap; it
+/// is split there, and the top grasp passes the eval's judge.
+#[test]
+fn loads_side_by_side_from_the_eval_are_split_where_their_points_show_the_gap() {
+    for (seed, k, class) in [(15, 26, "crate"), (16, 122, "bale"), (15, 154, "big_bag")] {
+        assert_eval_attempt_passes(seed, k, |o| assert_eq!(o.class, class));
+    }
+}
+
 /// Sacks side by side from the eval (hold seeds 12, 15 and 16, sensor
 /// depth): under σ of 3–8 cm a 0.2 m sack's top-layer widths differ by a few
 /// per cent at random across yaws, and the near tie between yaws went to a

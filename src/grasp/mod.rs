@@ -10,7 +10,9 @@
 //!    classed as unit cargo, bulk or structure (a mostly-material view is
 //!    bulk as a whole); unit segments are peeled into top layers (objects),
 //!    and a layer that narrows to a neck (two loads across a bridged gap) is
-//!    split there.
+//!    split there. In a hold, on measured depth, [`seam`] splits a layer
+//!    again where its points thin out along a straight line across it: the
+//!    gap between loads of one height stowed a few centimetres apart.
 //!    A tool the request names ([`GripperKind`]) overrides the scene: a
 //!    clamshell grab takes all material for bulk and only digs; jaws and
 //!    tongs see no bulk and only pick.
@@ -43,6 +45,7 @@ pub mod dig;
 pub mod fit;
 pub mod heightmap;
 pub mod score;
+pub mod seam;
 pub mod segment;
 pub mod structure;
 
@@ -707,7 +710,24 @@ pub fn plan(req: &PlanRequest) -> PlanOutput {
         prediction_only: req.prediction_only,
         tool_digs,
     };
-    let seg = segment::segment(&hm, &h, &seg_params);
+    let mut seg = segment::segment(&hm, &h, &seg_params);
+    // Seams show in measured points only, and only a hold is loaded with
+    // loads of one lot stowed side by side.
+    if !req.prediction_only && ws.is_some() {
+        seam::split_at_seams(
+            &mut seg,
+            &seam::SeamInput {
+                hm: &hm,
+                h: &h,
+                cloud: &cloud,
+                point_cell: &point_cell,
+                floor: floor.plane,
+                camera: &cam,
+                min_cells: seg_params.min_cells,
+                sigma,
+            },
+        );
+    }
     // Fused frames (prediction filling the sensor's holes): the jaws meet only
     // what the sensor measured.
     let fused = hm.count.iter().zip(&hm.measured).any(|(c, m)| c != m);

@@ -241,19 +241,9 @@ fn split_at_necks(
     // A core must have a body: thick as well as large. One long load (a pipe
     // bundle a few cells wide) or a ring (a coil's top seen eye to sky) erodes
     // to a thread that breaks into pieces about a cell thick.
-    let thick = |comp: &Vec<u32>| {
-        let (x0, y0) = hm.centre(comp[0] as usize);
-        let mut m = Moments::with_origin([x0, y0, 0.0]);
-        for &c in comp {
-            let (x, y) = hm.centre(c as usize);
-            m.add(x, y, 0.0);
-        }
-        let length = m.axes().map_or(0.0, |a| (12.0 * a.var_major).sqrt()) + hm.cell;
-        comp.len() as f64 * hm.cell / length >= MIN_CORE_THICKNESS_CELLS
-    };
     let big: Vec<&Vec<u32>> = comps
         .iter()
-        .filter(|c| c.len() >= min_cells && thick(c))
+        .filter(|c| c.len() >= min_cells && is_thick(hm, c))
         .collect();
     if big.len() < 2 {
         return vec![cells];
@@ -290,6 +280,22 @@ fn split_at_necks(
         }
     }
     rejoin_wide_necks(hm, parts, owner, first_id)
+}
+
+/// Whether a set of cells has a body: its area over its length is at least
+/// [`MIN_CORE_THICKNESS_CELLS`].
+pub(crate) fn is_thick(hm: &HeightMap, comp: &[u32]) -> bool {
+    let Some(&first) = comp.first() else {
+        return false;
+    };
+    let (x0, y0) = hm.centre(first as usize);
+    let mut m = Moments::with_origin([x0, y0, 0.0]);
+    for &c in comp {
+        let (x, y) = hm.centre(c as usize);
+        m.add(x, y, 0.0);
+    }
+    let length = m.axes().map_or(0.0, |a| (12.0 * a.var_major).sqrt()) + hm.cell;
+    comp.len() as f64 * hm.cell / length >= MIN_CORE_THICKNESS_CELLS
 }
 
 /// Joins parts of a split layer again where they meet along more than
