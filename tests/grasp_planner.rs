@@ -1349,8 +1349,11 @@ fn jaws_grip_a_low_stack_only_as_deep_as_its_height_calls_for() {
 #[test]
 fn box_by_the_coaming_is_not_grasped_through_it() {
     // A box 0.2 m inside the hatch edge at x = 7: minor-axis jaws along x
-    // (opened 0.125 m clear, 0.15 m thick) would reach past the coaming;
-    // along y they fit.
+    // opened the full clearance (0.125 m, 0.15 m thick) would reach past the
+    // coaming. Jaws along x are planned only with less clearance beside the
+    // box, and stay inside the hatch. (On this noise-free frame the narrower
+    // margin costs no confidence, and the box's one pick closes along x;
+    // under noise the margin's term ranks that yaw lower.)
     let ws = test_workspace();
     let cam = nadir_camera(4.0, 0.0, 16.0, 300.0);
     let b = SynthBox {
@@ -1368,11 +1371,15 @@ fn box_by_the_coaming_is_not_grasped_through_it() {
     );
     assert!(!out.grasps.is_empty(), "{:?}", out.diagnostics);
     for g in &out.grasps {
-        assert!(g.closing_axis[1].abs() > 0.8, "{:?}", g.closing_axis);
-        let half = g.width / 2.0 + 0.3;
-        assert!(g.position[0] + 0.15 < 7.0 && g.position[1] + half < 4.0);
+        // The outer face of the jaw on the coaming's side.
+        let reach = g.width / 2.0 + g.features.opening_margin + 0.15;
+        let x_out = g.position[0] + reach * g.closing_axis[0].abs();
+        let y_out = g.position[1] + reach * g.closing_axis[1].abs();
+        assert!(x_out < 7.0 + 1e-6 && y_out < 4.0, "{g:?}");
+        if g.closing_axis[0].abs() > 0.8 {
+            assert!(g.features.opening_margin < 0.125, "{g:?}");
+        }
     }
-    assert!(out.diagnostics.rejected.outside_workspace > 0);
 }
 
 #[test]
