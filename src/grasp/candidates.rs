@@ -731,17 +731,8 @@ fn evaluate(
     let sink = free_below.clamp(0.0, TOP_SINK_SIGMAS * p.sigma);
     let z_top = z_top - sink;
     let z_tip = z_top - grip;
-    let reach = match ctx.ws {
-        Some(ws) => JawBox::pair(centre, axis, opening / 2.0, jt, jw, z_tip, z_top)
-            .iter()
-            .map(|j| j.workspace_clearance(ws))
-            .fold(f64::INFINITY, f64::min),
-        None => f64::INFINITY,
-    };
-    if reach < 0.0 {
-        rejected.outside_workspace += 1;
-        return None;
-    }
+    // Openings whose jaws leave the hatch were passed over above.
+    let reach = reach_at(opening);
     // Lateral clearance: the largest growth of the swept region that stays free.
     let m_ref = p.clearance.max(cell);
     let mut clearance = 0.0;

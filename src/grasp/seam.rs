@@ -15,7 +15,7 @@ use super::cloud::Cloud;
 use super::fit::{convex_hull, min_width_direction, PlaneFit};
 use super::heightmap::HeightMap;
 use super::pixel_area;
-use super::segment::{is_thick, Object, Segmentation, NONE};
+use super::segment::{is_thick, top_height, Object, Segmentation, NONE};
 use crate::camera::CameraModel;
 
 /// Directions tried for a seam: across and along the layer's convex hull's
@@ -67,7 +67,7 @@ pub(crate) struct SeamInput<'a> {
 /// Splits every unit top layer of `seg` along seams in its points, twice at
 /// most per layer (three loads in a row).
 pub(crate) fn split_at_seams(seg: &mut Segmentation, input: &SeamInput) {
-    // Upper points of each object's layer, xy.
+    // Upper points of each object's layer: x, y and height over the floor.
     let mut pts: Vec<Vec<[f64; 3]>> = vec![Vec::new(); seg.objects.len()];
     for (i, &k) in input.point_cell.iter().enumerate() {
         if k == NONE {
@@ -148,14 +148,6 @@ fn split(o: Object, pts: Vec<[f64; 3]>, input: &SeamInput, depth: u32, out: &mut
         };
         split(part, pts, input, depth - 1, out);
     }
-}
-
-/// The layer's robust top: the 90th percentile of its cells' heights.
-fn top_height(h: &[f32], cells: &[u32]) -> f32 {
-    let mut hs: Vec<f32> = cells.iter().map(|&c| h[c as usize]).collect();
-    let q = ((hs.len() * 9) / 10).min(hs.len() - 1);
-    let (_, top, _) = hs.select_nth_unstable_by(q, |a, b| a.total_cmp(b));
-    *top
 }
 
 /// The emptiest straight line across `pts` (x, y, height over the floor):

@@ -282,6 +282,15 @@ fn split_at_necks(
     rejoin_wide_necks(hm, parts, owner, first_id)
 }
 
+/// A layer's robust top: the 90th percentile of its cells' heights `h`
+/// (`cells` not empty).
+pub(crate) fn top_height(h: &[f32], cells: &[u32]) -> f32 {
+    let mut hs: Vec<f32> = cells.iter().map(|&c| h[c as usize]).collect();
+    let q = ((hs.len() * 9) / 10).min(hs.len() - 1);
+    let (_, top, _) = hs.select_nth_unstable_by(q, |a, b| a.total_cmp(b));
+    *top
+}
+
 /// Whether a set of cells has a body: its area over its length is at least
 /// [`MIN_CORE_THICKNESS_CELLS`].
 pub(crate) fn is_thick(hm: &HeightMap, comp: &[u32]) -> bool {
@@ -678,11 +687,7 @@ fn peel(hm: &HeightMap, h: &[f32], p: &SegmentParams, seg: &mut Segmentation) {
                 }
             }
             for part in split_at_necks(hm, h, label, cells, &mut owner, id, p.min_cells) {
-                let mut hs_layer: Vec<f32> = part.iter().map(|&c| h[c as usize]).collect();
-                let q = (hs_layer.len() * 9) / 10;
-                let q = q.min(hs_layer.len() - 1);
-                let (_, top, _) = hs_layer.select_nth_unstable_by(q, |a, b| a.total_cmp(b));
-                let top_h = *top;
+                let top_h = top_height(h, &part);
                 objects.push(Object {
                     segment: si,
                     cells: part,
