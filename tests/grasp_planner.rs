@@ -1233,6 +1233,23 @@ fn side_by_side_bundles_from_the_eval_are_not_opened_for_their_noisy_flanks() {
     }
 }
 
+/// Standing steel coils from the eval whose rings the sensor saw as arcs
+/// (hold seeds 14 and 15 alone, seed 13 a stack of two; sensor depth): each
+/// arc was gripped as a narrow load beside the coil's centre, on its wall
+/// (`width`, `stable`). An arc on a circle around an empty bore is now
+/// completed to its ring, and the jaws close across the whole coil.
+#[test]
+fn standing_coils_seen_as_arcs_from_the_eval_are_gripped_across_the_whole_ring() {
+    for (seed, k) in [(14, 234), (15, 184), (13, 361)] {
+        assert_eval_attempt_passes(seed, k, |o| {
+            assert_eq!(
+                (o.class.as_str(), o.variant.as_deref()),
+                ("steel_coil", Some("standing"))
+            )
+        });
+    }
+}
+
 /// Standing steel coils from the eval (hold seeds 11 and 13, sensor depth):
 /// the sensor loses four in five returns off a polished top seen nearly
 /// head-on, and the ring came to the planner as arcs, each gripped off the

@@ -6,7 +6,8 @@
 //! more yaws 30° apart (the major axis among them), because a neighbour or a
 //! wall that blocks one direction often leaves another free. For each yaw:
 //! - `width` is the points' extent along the closing axis, rejected above
-//!   the gripper's maximum opening;
+//!   the gripper's maximum opening (on an arc of a ring, the ring's outer
+//!   diameter, centred on its circle: [`super::ring`]);
 //! - the jaws open to `width` plus a clearance (at most `max_opening`) and
 //!   descend as deep as the height map under their swept footprint allows,
 //!   at most `finger_depth`, and with measured depth no deeper than the
@@ -24,6 +25,7 @@
 use super::collision::{sweep, JawBox, Sweep, Visibility};
 use super::fit::{convex_hull, min_width_direction, Moments, PlaneFit, PrincipalAxes};
 use super::heightmap::{Rect, UNKNOWN};
+use super::ring::ring_extents;
 use super::score::{pick_confidence, GraspFeatures};
 use super::segment::NONE;
 use super::{coverage, pixel_area, top_down_grasp, Context, Grasp, GraspKind, RejectCounts};
@@ -235,6 +237,9 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
     // layer, which drags the layer's centroid towards the camera.
     let mut top_face = vec![[0.0f64; 3]; objs.len()];
     let face_tol = 3.0 * ctx.params.sigma;
+    // Per object, the xy of its top-layer points above mid-height, for the
+    // ring fit.
+    let mut top_points: Vec<Vec<[f64; 2]>> = vec![Vec::new(); objs.len()];
     for &(i, o) in &layer_points {
         let (i, o) = (i as usize, o as usize);
         let Some(f) = &fits[o] else { continue };
@@ -256,6 +261,9 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
             0.0
         };
         let on_top = hp >= MIDHEIGHT * objs[o].top_h as f64;
+        if on_top {
+            top_points[o].push([x, y]);
+        }
         for (k, d) in dirs[o].iter().enumerate() {
             let s = dx * d[0] + dy * d[1];
             let t = -dx * d[1] + dy * d[0];
@@ -272,6 +280,11 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
         }
     }
 
+    let centroids: Vec<Option<[f64; 2]>> = fits
+        .iter()
+        .map(|f| f.as_ref().map(|f| [f.centroid[0], f.centroid[1]]))
+        .collect();
+    let rings = super::ring::rings(ctx, objs, &centroids, &top_points);
     // Extent of each object's flank cells along each closing axis.
     let flank_ext: Vec<[f64; 2]> = objs
         .iter()
@@ -309,6 +322,10 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
             rejected.too_few_points += 1;
             continue;
         };
+        // Another arc of a ring completed from one of its arcs.
+        if rings.absorbed[oi] {
+            continue;
+        }
         let mut best: Option<Grasp> = None;
         // The chosen yaw's width excess, for near ties.
         let mut best_excess = f64::MAX;
@@ -322,36 +339,51 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
             if e[0] > e[1] {
                 continue;
             }
-            // Jaws meet faces square-on where the width is a local minimum
-            // over yaw; elsewhere they close on corners and skew the load.
-            let w = widths[k];
-            let nb = widths[(k + 1) % YAW_SAMPLES].min(widths[(k + YAW_SAMPLES - 1) % YAW_SAMPLES]);
-            let shape = Shape {
-                face_skew: ((w - nb) / w.max(1e-9)).max(0.0),
-                width_excess: ((w - w_min) / w_min.max(1e-9)).max(0.0),
-            };
-            if shape.face_skew > MAX_FACE_SKEW {
-                rejected.corner += 1;
-                continue;
-            }
-            let m = weighted[oi * YAW_SAMPLES + k];
-            let mid = if m[1] > 0.0 {
-                m[0] / m[1]
-            } else {
-                0.5 * (e[0] + e[1])
-            };
-            let fe = flank_ext[oi * YAW_SAMPLES + k];
-            let full = if fe[0] <= fe[1] {
-                e[1].max(fe[1] + 0.5 * hm.cell) - e[0].min(fe[0] - 0.5 * hm.cell)
-            } else {
-                e[1] - e[0]
-            };
             let d = dirs[oi][k];
-            let tf = top_face[oi];
-            let along = if tf[2] > 0.0 {
-                (-tf[0] * d[1] + tf[1] * d[0]) / tf[2]
-            } else {
-                0.0
+            let (e, full, centre, shape) = match &rings.ring[oi] {
+                // Round: every yaw meets it square-on.
+                Some(r) => {
+                    let (e, full, centre) = ring_extents(r, f.centroid, d, hm.cell);
+                    let shape = Shape {
+                        face_skew: 0.0,
+                        width_excess: 0.0,
+                    };
+                    (e, full, centre, shape)
+                }
+                None => {
+                    // Jaws meet faces square-on where the width is a local minimum
+                    // over yaw; elsewhere they close on corners and skew the load.
+                    let w = widths[k];
+                    let nb = widths[(k + 1) % YAW_SAMPLES]
+                        .min(widths[(k + YAW_SAMPLES - 1) % YAW_SAMPLES]);
+                    let shape = Shape {
+                        face_skew: ((w - nb) / w.max(1e-9)).max(0.0),
+                        width_excess: ((w - w_min) / w_min.max(1e-9)).max(0.0),
+                    };
+                    if shape.face_skew > MAX_FACE_SKEW {
+                        rejected.corner += 1;
+                        continue;
+                    }
+                    let m = weighted[oi * YAW_SAMPLES + k];
+                    let mid = if m[1] > 0.0 {
+                        m[0] / m[1]
+                    } else {
+                        0.5 * (e[0] + e[1])
+                    };
+                    let fe = flank_ext[oi * YAW_SAMPLES + k];
+                    let full = if fe[0] <= fe[1] {
+                        e[1].max(fe[1] + 0.5 * hm.cell) - e[0].min(fe[0] - 0.5 * hm.cell)
+                    } else {
+                        e[1] - e[0]
+                    };
+                    let tf = top_face[oi];
+                    let along = if tf[2] > 0.0 {
+                        (-tf[0] * d[1] + tf[1] * d[0]) / tf[2]
+                    } else {
+                        0.0
+                    };
+                    (e, full, [mid, along], shape)
+                }
             };
             if let Some(g) = evaluate(
                 ctx,
@@ -362,7 +394,7 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
                 d,
                 e,
                 full,
-                [mid, along],
+                centre,
                 shape,
                 peer_ratios[oi],
                 rejected,

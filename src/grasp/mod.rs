@@ -17,7 +17,9 @@
 //!    clamshell grab takes all material for bulk and only digs; jaws and
 //!    tongs see no bulk and only pick.
 //! 4. [`candidates`]: per object, a plane and principal axes of its top-layer
-//!    points; jaws closing across the narrowest direction and five more yaws;
+//!    points; jaws closing across the narrowest direction and five more yaws
+//!    (an arc of a ring, a standing coil the sensor sees in part, is closed
+//!    across its whole circle: [`ring`]);
 //!    each checked by [`collision`] against the height map (with free-space
 //!    evidence for unseen cells; background cells count at the floor plane's
 //!    height, not their noisy maximum) and the hatch, scored by [`score`].
@@ -44,6 +46,7 @@ pub mod collision;
 pub mod dig;
 pub mod fit;
 pub mod heightmap;
+pub mod ring;
 pub mod score;
 pub mod seam;
 pub mod segment;
