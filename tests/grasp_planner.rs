@@ -1233,6 +1233,28 @@ fn side_by_side_bundles_from_the_eval_are_not_opened_for_their_noisy_flanks() {
     }
 }
 
+/// Lying steel coils from the eval (hold seeds 14 and 15, alone and side by
+/// side; sensor depth): a near-square footprint has no narrowest direction to
+/// speak of, and the jaws closed 15° off the coil's faces, across the
+/// footprint's diagonal (`width`, `axis`). The crown, round across the coil
+/// and straight along it, now sets the first yaw; the top grasp passes the
+/// eval's judge in all four.
+#[test]
+fn lying_coils_from_the_eval_are_closed_square_to_their_crown() {
+    for (seed, k) in [(14, 9), (15, 284)] {
+        assert_eval_attempt_passes(seed, k, |o| {
+            assert_eq!(
+                (o.class.as_str(), o.variant.as_deref()),
+                ("steel_coil", Some("lying"))
+            )
+        });
+    }
+    // Side by side: the first load is the pair's other coil.
+    for (seed, k) in [(14, 335), (15, 260)] {
+        assert_eval_attempt_passes(seed, k, |o| assert_eq!(o.class, "steel_coil"));
+    }
+}
+
 /// Standing steel coils from the eval whose rings the sensor saw as arcs
 /// (hold seeds 14 and 15 alone, seed 13 a stack of two; sensor depth): each
 /// arc was gripped as a narrow load beside the coil's centre, on its wall

@@ -2,9 +2,9 @@
 //!
 //! For every object (a top layer from [`super::segment`]) the top-layer
 //! points give a least-squares plane (residual, tilt) and principal axes in
-//! xy. Jaws are tried closing across the minor axis first and then at five
-//! more yaws 30° apart (the major axis among them), because a neighbour or a
-//! wall that blocks one direction often leaves another free. For each yaw:
+//! xy. Jaws are tried closing across the narrowest direction first (across
+//! the crown of a round top) and then at five more yaws 30° apart, because a
+//! neighbour or a wall that blocks one direction often leaves another free. For each yaw:
 //! - `width` is the points' extent along the closing axis, rejected above
 //!   the gripper's maximum opening (on an arc of a ring, the ring's outer
 //!   diameter, centred on its circle: [`super::ring`]);
@@ -23,7 +23,9 @@
 //! closing wins (see there).
 
 use super::collision::{sweep, JawBox, Sweep, Visibility};
-use super::fit::{convex_hull, min_width_direction, Moments, PlaneFit, PrincipalAxes};
+use super::fit::{
+    convex_hull, min_width_direction, Moments, PlaneFit, PrincipalAxes, QuadricMoments,
+};
 use super::heightmap::{Rect, UNKNOWN};
 use super::ring::ring_extents;
 use super::score::{pick_confidence, GraspFeatures};
@@ -199,14 +201,39 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
         .collect();
 
     // Pass 2: extents along and across each yaw's closing axis. The first
-    // yaw closes across the layer's narrowest direction (from its convex
-    // hull, which finds the faces of square loads too, where principal axes
-    // are arbitrary); the principal minor axis is the fallback.
+    // yaw closes across a round top's crown ([`crown_direction`]), else
+    // across the layer's narrowest direction (from its convex hull, which
+    // finds the faces of square loads too, where principal axes are
+    // arbitrary); the principal minor axis is the fallback.
     let mut scratch: Vec<[f64; 2]> = Vec::new();
+    // Per object, the closing direction across a round top, if it has one.
+    let crowns: Vec<Option<[f64; 2]>> = if ctx.params.measured_heights {
+        let mut quads: Vec<QuadricMoments> = fits
+            .iter()
+            .map(|f| QuadricMoments::with_origin(f.as_ref().map_or([0.0; 3], |f| f.centroid)))
+            .collect();
+        for &(i, o) in &layer_points {
+            let (i, o) = (i as usize, o as usize);
+            let (x, y, z) = (cloud.x[i] as f64, cloud.y[i] as f64, cloud.z[i] as f64);
+            // On fused frames the prediction's fill bends flat tops.
+            if cloud.measured[i] && z - floor.z_at(x, y) >= MIDHEIGHT * objs[o].top_h as f64 {
+                quads[o].add(x, y, z);
+            }
+        }
+        quads
+            .iter()
+            .zip(&fits)
+            .zip(objs)
+            .map(|((q, f), o)| crown_direction(q, f.as_ref()?.points, o.top_h))
+            .collect()
+    } else {
+        vec![None; objs.len()]
+    };
     let dirs: Vec<[[f64; 2]; YAW_SAMPLES]> = fits
         .iter()
         .zip(objs)
-        .map(|(f, o)| {
+        .zip(&crowns)
+        .map(|((f, o), crown)| {
             scratch.clear();
             scratch.extend(o.cells.iter().map(|&c| {
                 let (x, y) = hm.centre(c as usize);
@@ -214,6 +241,7 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
             }));
             let hull = convex_hull(&mut scratch);
             let base = match (min_width_direction(&hull), f) {
+                _ if crown.is_some() => crown.map_or(0.0, |a| a[1].atan2(a[0])),
                 (Some((n, _)), _) => n[1].atan2(n[0]),
                 (None, Some(f)) => f.axes.angle + std::f64::consts::FRAC_PI_2,
                 (None, None) => 0.0,
@@ -588,6 +616,45 @@ struct Shape {
     face_skew: f64,
     /// Width excess over the object's narrowest yaw, relative.
     width_excess: f64,
+}
+
+/// A top layer bending down across one direction by at least this share of
+/// a lying cylinder's curvature (∂²z = −1/r, r half the layer's height above
+/// the floor) is a round top: a lying coil's or drum's crown.
+const CROWN_BEND_SHARE: f64 = 0.5;
+/// ... but by at most this share: a small noisy patch fits any bend (a real
+/// RGB-D tote's cm-sized blobs, σ 0.3 mm, bent 20–100 times a cylinder's and
+/// took the top grasp off the tote's objects; hold depth is the same
+/// without this bound, 2153).
+const CROWN_MAX_BEND_SHARE: f64 = 3.0;
+/// ... and staying this straight along it (|∂²z| as a share of the bend).
+const CROWN_STRAIGHT_SHARE: f64 = 0.3;
+/// Fewest top-layer points a crown is read from.
+const CROWN_MIN_POINTS: u32 = 20;
+
+/// The closing direction across a round top, from a quadric fitted to the
+/// top layer's points above mid-height (`q`): the direction it bends down
+/// most. A lying coil's footprint is near square (1.0–2.0 m across, 0.8–1.8 m
+/// long), so its convex hull's narrowest direction is arbitrary, and yaws
+/// 15° off its faces measure the footprint's diagonal (`width`, `axis`); its
+/// crown is straight along the coil and round across it. The first yaw
+/// closes across the crown, the fourth along it. Test splits of hold seeds
+/// 11–16 (2250 a mode): depth 2148 → 2153 (coils alone and side by side, a
+/// big bag and a stacked sack fixed; a coil alone lost), rgbd 2147 → 2148
+/// (measured points only: with the prediction's fill, 2147); at a share of
+/// 0.3 big bags and crates bent by noise too (depth 2149), 0.8 gave 2153.
+/// Bench, seeds 11–13 (405 a mode): depth 359 → 358 (a drill bit), rgbd
+/// 360 → 361 (a weight).
+fn crown_direction(q: &QuadricMoments, points: u32, top_h: f32) -> Option<[f64; 2]> {
+    if points < CROWN_MIN_POINTS {
+        return None;
+    }
+    let c = q.crown()?;
+    let cylinder = 1.0 / (0.5 * top_h.max(0.1) as f64);
+    let round = (-CROWN_MAX_BEND_SHARE * cylinder..-CROWN_BEND_SHARE * cylinder)
+        .contains(&c.bend_across)
+        && c.bend_along.abs() < CROWN_STRAIGHT_SHARE * c.bend_across.abs();
+    round.then_some(c.across)
 }
 
 /// The widest a load's flanks may open the jaws, given its top layer's

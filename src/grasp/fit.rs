@@ -362,3 +362,105 @@ pub fn ring_fit(points: &[[f64; 2]]) -> Option<Ring> {
         coverage: sectors.iter().filter(|&&s| s).count() as f64 / RING_SECTORS as f64,
     })
 }
+
+/// Running least-squares sums for a quadric height surface
+/// z = c₀ + c₁x + c₂y + c₃x² + c₄xy + c₅y² about a fixed origin.
+#[derive(Debug, Clone, Copy)]
+pub struct QuadricMoments {
+    /// Origin subtracted from every point.
+    origin: [f64; 3],
+    /// Normal matrix Σ bᵢbⱼ of the basis b = (1, x, y, x², xy, y²).
+    ata: nalgebra::Matrix6<f64>,
+    /// Right-hand side Σ bᵢ z.
+    atz: nalgebra::Vector6<f64>,
+}
+
+/// A quadric's curvature: the horizontal direction it bends most across
+/// (most negative second derivative, a crown) and the second derivatives
+/// across and along it, 1/m.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Crown {
+    /// Unit direction in xy of the strongest downward bend.
+    pub across: [f64; 2],
+    /// ∂²z along `across` (negative on a crown).
+    pub bend_across: f64,
+    /// ∂²z perpendicular to it.
+    pub bend_along: f64,
+}
+
+impl QuadricMoments {
+    pub fn with_origin(origin: [f64; 3]) -> Self {
+        Self {
+            origin,
+            ata: nalgebra::Matrix6::zeros(),
+            atz: nalgebra::Vector6::zeros(),
+        }
+    }
+
+    pub fn add(&mut self, x: f64, y: f64, z: f64) {
+        let (x, y, z) = (x - self.origin[0], y - self.origin[1], z - self.origin[2]);
+        let b = nalgebra::Vector6::new(1.0, x, y, x * x, x * y, y * y);
+        self.ata += b * b.transpose();
+        self.atz += b * z;
+    }
+
+    /// The fitted surface's curvature; `None` when the points do not fix it.
+    pub fn crown(&self) -> Option<Crown> {
+        let c = self.ata.lu().solve(&self.atz)?;
+        // Hessian [[2c₃, c₄], [c₄, 2c₅]].
+        let (hxx, hxy, hyy) = (2.0 * c[3], c[4], 2.0 * c[5]);
+        if !(hxx.is_finite() && hxy.is_finite() && hyy.is_finite()) {
+            return None;
+        }
+        let mean = 0.5 * (hxx + hyy);
+        let dev = (0.25 * (hxx - hyy).powi(2) + hxy * hxy).sqrt();
+        let (low, high) = (mean - dev, mean + dev);
+        // Eigenvector of the lower eigenvalue.
+        let angle = 0.5 * (2.0 * hxy).atan2(hxx - hyy) + std::f64::consts::FRAC_PI_2;
+        Some(Crown {
+            across: [angle.cos(), angle.sin()],
+            bend_across: low,
+            bend_along: high,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_lying_cylinders_crown_bends_across_its_axis_and_not_along_it() {
+        // Radius 0.9 m, axis along 30°, top 1.8 m up; points above mid-height.
+        let (axis, r) = (30f64.to_radians(), 0.9);
+        let (ax, ay) = (axis.cos(), axis.sin());
+        let mut q = QuadricMoments::with_origin([5.0, -2.0, 1.5]);
+        let mut plane = QuadricMoments::with_origin([5.0, -2.0, 1.5]);
+        for i in -20..=20 {
+            for j in -20..=20 {
+                let (along, across) = (i as f64 * 0.04, j as f64 * 0.04);
+                let (x, y) = (
+                    5.0 + along * ax - across * ay,
+                    -2.0 + along * ay + across * ax,
+                );
+                if across.abs() < 0.8 {
+                    q.add(x, y, r + (r * r - across * across).sqrt());
+                }
+                plane.add(x, y, 1.2 + 0.05 * x);
+            }
+        }
+        let c = q.crown().expect("a crown");
+        let dir = c.across[0] * -ay + c.across[1] * ax;
+        assert!(dir.abs() > 0.999, "across the axis: {:?}", c.across);
+        assert!(
+            c.bend_across < -0.8 / r && c.bend_across > -1.6 / r,
+            "{c:?}"
+        );
+        assert!(c.bend_along.abs() < 0.05, "{c:?}");
+        let flat = plane.crown().expect("a plane fits too");
+        assert!(
+            flat.bend_across.abs() < 1e-6 && flat.bend_along.abs() < 1e-6,
+            "{flat:?}"
+        );
+    }
+}
