@@ -1166,6 +1166,17 @@ fn assert_eval_attempt_passes(
     );
 }
 
+/// The expectation that an eval scene's first load is a steel coil stowed
+/// `variant` ("lying" or "standing").
+fn steel_coil(variant: &'static str) -> impl Fn(&quaygrasp::sim::scene::SceneObject) {
+    move |o| {
+        assert_eq!(
+            (o.class.as_str(), o.variant.as_deref()),
+            ("steel_coil", Some(variant))
+        )
+    }
+}
+
 /// Loads side by side from the eval (hold seeds 14 and 16, sensor depth):
 /// under 0.13–0.16 m cells, the cell centred in a jaw's path held the
 /// neighbour's top though the neighbour's points lay beyond the jaw's outer
@@ -1242,12 +1253,7 @@ fn side_by_side_bundles_from_the_eval_are_not_opened_for_their_noisy_flanks() {
 #[test]
 fn lying_coils_from_the_eval_are_closed_square_to_their_crown() {
     for (seed, k) in [(14, 9), (15, 284)] {
-        assert_eval_attempt_passes(seed, k, |o| {
-            assert_eq!(
-                (o.class.as_str(), o.variant.as_deref()),
-                ("steel_coil", Some("lying"))
-            )
-        });
+        assert_eval_attempt_passes(seed, k, steel_coil("lying"));
     }
     // Side by side: the first load is the pair's other coil.
     for (seed, k) in [(14, 335), (15, 260)] {
@@ -1263,12 +1269,7 @@ fn lying_coils_from_the_eval_are_closed_square_to_their_crown() {
 #[test]
 fn standing_coils_seen_as_arcs_from_the_eval_are_gripped_across_the_whole_ring() {
     for (seed, k) in [(14, 234), (15, 184), (13, 361)] {
-        assert_eval_attempt_passes(seed, k, |o| {
-            assert_eq!(
-                (o.class.as_str(), o.variant.as_deref()),
-                ("steel_coil", Some("standing"))
-            )
-        });
+        assert_eval_attempt_passes(seed, k, steel_coil("standing"));
     }
 }
 
@@ -1280,12 +1281,7 @@ fn standing_coils_seen_as_arcs_from_the_eval_are_gripped_across_the_whole_ring()
 #[test]
 fn standing_coils_from_the_eval_whose_tops_the_sensor_speckles_are_gripped_whole() {
     for (seed, k) in [(11, 209), (13, 234)] {
-        assert_eval_attempt_passes(seed, k, |o| {
-            assert_eq!(
-                (o.class.as_str(), o.variant.as_deref()),
-                ("steel_coil", Some("standing"))
-            )
-        });
+        assert_eval_attempt_passes(seed, k, steel_coil("standing"));
     }
 }
 
