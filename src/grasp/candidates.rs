@@ -4,7 +4,8 @@
 //! points give a least-squares plane (residual, tilt) and principal axes in
 //! xy. Jaws are tried closing across the narrowest direction first (across
 //! the crown of a round top) and then at five more yaws 30° apart, because a
-//! neighbour or a wall that blocks one direction often leaves another free. For each yaw:
+//! neighbour or a wall that blocks one direction often leaves another free.
+//! For each yaw:
 //! - `width` is the points' extent along the closing axis, rejected above
 //!   the gripper's maximum opening (on an arc of a ring, the ring's outer
 //!   diameter, centred on its circle: [`super::ring`]);
@@ -240,11 +241,11 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
                 [x, y]
             }));
             let hull = convex_hull(&mut scratch);
-            let base = match (min_width_direction(&hull), f) {
-                _ if crown.is_some() => crown.map_or(0.0, |a| a[1].atan2(a[0])),
-                (Some((n, _)), _) => n[1].atan2(n[0]),
-                (None, Some(f)) => f.axes.angle + std::f64::consts::FRAC_PI_2,
-                (None, None) => 0.0,
+            let base = match (crown, min_width_direction(&hull), f) {
+                (Some(a), _, _) => a[1].atan2(a[0]),
+                (None, Some((n, _)), _) => n[1].atan2(n[0]),
+                (None, None, Some(f)) => f.axes.angle + std::f64::consts::FRAC_PI_2,
+                (None, None, None) => 0.0,
             };
             std::array::from_fn(|k| {
                 let a = base + k as f64 * std::f64::consts::PI / YAW_SAMPLES as f64;

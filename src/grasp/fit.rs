@@ -1,5 +1,6 @@
 //! Small geometric fits the planner is built on: least-squares planes and
-//! principal axes from running moments, and the tool frame's quaternion.
+//! principal axes from running moments, circles (rings seen in part),
+//! quadric surfaces (round tops' crowns), and the tool frame's quaternion.
 //!
 //! Moments are accumulated about a fixed origin near the data so that sums of
 //! squares of world coordinates (tens of metres) keep their precision.
@@ -291,7 +292,8 @@ pub fn min_width_direction(hull: &[[f64; 2]]) -> Option<([f64; 2], f64)> {
     best
 }
 
-/// A circle fitted to points that lie on a ring around an empty middle.
+/// A circle fitted to xy points, with the points' radial and angular spread
+/// around it: a ring when the spread leaves an empty middle.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Ring {
     /// Centre in xy.
