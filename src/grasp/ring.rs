@@ -16,7 +16,7 @@
 //! 360 of 405, seeds 11–13).
 
 use super::fit::{ring_fit, PlaneFit, Ring};
-use super::heightmap::{HeightMap, UNKNOWN};
+use super::heightmap::{HeightMap, Rect, UNKNOWN};
 use super::segment::Object;
 use super::Context;
 
@@ -108,32 +108,25 @@ fn is_arc_of_ring(ctx: &Context, o: &Object, centroid: [f64; 2], r: &Ring) -> bo
 fn bore_is_open(hm: &HeightMap, floor: &PlaneFit, r: &Ring, top_h: f64) -> bool {
     let bore = r.inner - 0.5 * hm.cell;
     let (mut seen, mut filled) = (0usize, 0usize);
-    let (i0, i1) = cell_range(hm.x0, hm.inv_cell, hm.nx, r.centre[0], bore);
-    let (j0, j1) = cell_range(hm.y0, hm.inv_cell, hm.ny, r.centre[1], bore);
-    for j in j0..j1 {
-        for i in i0..i1 {
-            let c = j * hm.nx + i;
-            let (x, y) = hm.centre(c);
-            if hm.top[c] > UNKNOWN
-                && hm.measured[c] > 0
-                && (x - r.centre[0]).hypot(y - r.centre[1]) <= bore
-            {
-                seen += 1;
-                if hm.top[c] as f64 - floor.z_at(x, y) > 0.5 * top_h {
-                    filled += 1;
-                }
+    let square = Rect {
+        centre: r.centre,
+        axis: [1.0, 0.0],
+        s_range: (-bore, bore),
+        t_range: (-bore, bore),
+    };
+    hm.for_cells_in(&square, |c| {
+        let (x, y) = hm.centre(c);
+        if hm.top[c] > UNKNOWN
+            && hm.measured[c] > 0
+            && (x - r.centre[0]).hypot(y - r.centre[1]) <= bore
+        {
+            seen += 1;
+            if hm.top[c] as f64 - floor.z_at(x, y) > 0.5 * top_h {
+                filled += 1;
             }
         }
-    }
+    });
     filled < 2 || filled as f64 <= MAX_FILLED_BORE_SHARE * seen as f64
-}
-
-/// Cell indices [first, last + 1) along one axis of the grid covering
-/// `centre ± radius`.
-fn cell_range(origin: f64, inv_cell: f64, n: usize, centre: f64, radius: f64) -> (usize, usize) {
-    let lo = ((centre - radius - origin) * inv_cell).floor().max(0.0) as usize;
-    let hi = (((centre + radius - origin) * inv_cell).floor() + 1.0).clamp(0.0, n as f64) as usize;
-    (lo.min(n), hi)
 }
 
 /// Whether object `arc` (top-layer points `pts`) is another arc of `ring`,
