@@ -1217,6 +1217,19 @@ fn loads_side_by_side_from_the_eval_are_split_where_their_points_show_the_gap() 
     }
 }
 
+/// Loads stowed 0.1–0.3 m apart from the eval (hold seeds 12–14, sensor
+/// depth), seen at 0.08–0.1 m a pixel: steel drums 0.88 m tall hide the gap's
+/// floor, the cells straddling it hold both tops, and the gap is a band one
+/// to three pixels wide with no points, too wide for the seam's windows. The
+/// loads were one layer whose centre lay in the gap (`no_object`); the empty
+/// band now splits them, and the top grasp passes the eval's judge.
+#[test]
+fn loads_side_by_side_from_the_eval_are_split_at_an_empty_band_between_them() {
+    for (seed, k, class) in [(13, 338, "drum"), (14, 188, "drum"), (12, 182, "sack")] {
+        assert_eval_attempt_passes(seed, k, |o| assert_eq!(o.class, class));
+    }
+}
+
 /// Sacks side by side from the eval (hold seeds 12, 15 and 16, sensor
 /// depth): under σ of 3–8 cm a 0.2 m sack's top-layer widths differ by a few
 /// per cent at random across yaws, and the near tie between yaws went to a
