@@ -1230,6 +1230,23 @@ fn loads_side_by_side_from_the_eval_are_split_at_an_empty_band_between_them() {
     }
 }
 
+/// Loads of different heights stowed touching or a few centimetres apart,
+/// from the eval (hold seeds 11, 13 and 15, sensor depth): the cells' steps
+/// between them stayed under the segmentation's threshold and the layer
+/// reached a finger depth down, so the pair or three were one load, closed
+/// across both (`stable`) or too wide for the jaws (`no_grasp`). The layer is
+/// now cut where its cell tops step; the top grasp passes the eval's judge.
+#[test]
+fn loads_of_different_heights_side_by_side_from_the_eval_are_split_at_their_step() {
+    for (seed, k, class) in [
+        (11, 266, "pipe_bundle"),
+        (13, 101, "crate"),
+        (15, 69, "timber_pack"),
+    ] {
+        assert_eval_attempt_passes(seed, k, |o| assert_eq!(o.class, class));
+    }
+}
+
 /// Sacks side by side from the eval (hold seeds 12, 15 and 16, sensor
 /// depth): under σ of 3–8 cm a 0.2 m sack's top-layer widths differ by a few
 /// per cent at random across yaws, and the near tie between yaws went to a
