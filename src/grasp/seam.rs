@@ -258,9 +258,7 @@ fn height_step(tops: &[[f64; 3]], cell: f64, sigma: f64, base: f64) -> Option<([
     let mut best: Option<(f64, [f64; 2], f64)> = None;
     let mut sh: Vec<(f64, f64)> = Vec::with_capacity(n);
     let mut prefix: Vec<f64> = Vec::with_capacity(n + 1);
-    for turn in seam_turns() {
-        let a = base + turn;
-        let d = [a.cos(), a.sin()];
+    for d in seam_directions(base) {
         sh.clear();
         sh.extend(tops.iter().map(|q| (q[0] * d[0] + q[1] * d[1], q[2])));
         sh.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -341,12 +339,8 @@ fn windowed_seam(
     let w = SEAM_WINDOW_PIXELS * pixel.max(1e-3);
     let mut best: Option<(f64, [f64; 2], f64, f64)> = None;
     let mut s: Vec<f64> = Vec::with_capacity(n);
-    for turn in seam_turns() {
-        let a = base + turn;
-        let d = [a.cos(), a.sin()];
-        s.clear();
-        s.extend(pts.iter().map(|q| q[0] * d[0] + q[1] * d[1]));
-        s.sort_by(|a, b| a.total_cmp(b));
+    for d in seam_directions(base) {
+        project_sorted(pts, d, &mut s);
         let count =
             |lo: f64, hi: f64| s.partition_point(|&v| v < hi) - s.partition_point(|&v| v < lo);
         // Pixels near the nadir sample a level top in rows; along a
@@ -448,12 +442,8 @@ fn empty_band(pts: &[[f64; 3]], pixel: f64, sigma: f64, base: f64) -> Option<([f
     let n = pts.len();
     let mut best: Option<(f64, [f64; 2], f64)> = None;
     let mut s: Vec<f64> = Vec::with_capacity(n);
-    for turn in seam_turns() {
-        let a = base + turn;
-        let d = [a.cos(), a.sin()];
-        s.clear();
-        s.extend(pts.iter().map(|q| q[0] * d[0] + q[1] * d[1]));
-        s.sort_by(|a, b| a.total_cmp(b));
+    for d in seam_directions(base) {
+        project_sorted(pts, d, &mut s);
         // Points in rows leave empty bands between the rows.
         let least = comb_window(&s, BAND_PIXELS * pixel);
         for i in n / 5..n - 1 - n / 5 {
@@ -521,12 +511,23 @@ fn spread(v: &mut [f64]) -> f64 {
     quantile(v, 0.95) - quantile(v, 0.05)
 }
 
-/// The seam's directions from the hull's narrowest: across and along it,
-/// each turned by [`SEAM_TURNS_DEG`].
-fn seam_turns() -> impl Iterator<Item = f64> {
+/// The seam's unit directions from `base`, the hull's narrowest (radians):
+/// across and along it, each turned by [`SEAM_TURNS_DEG`].
+fn seam_directions(base: f64) -> impl Iterator<Item = [f64; 2]> {
     SEAM_TURNS_DEG
         .iter()
         .flat_map(|t| [t.to_radians(), t.to_radians() + std::f64::consts::FRAC_PI_2])
+        .map(move |turn| {
+            let a = base + turn;
+            [a.cos(), a.sin()]
+        })
+}
+
+/// The offsets of `pts` along `d`, sorted, into `s`.
+fn project_sorted(pts: &[[f64; 3]], d: [f64; 2], s: &mut Vec<f64>) {
+    s.clear();
+    s.extend(pts.iter().map(|q| q[0] * d[0] + q[1] * d[1]));
+    s.sort_by(|a, b| a.total_cmp(b));
 }
 
 /// The seam window along one direction: `w`, or one and a half row spacings
