@@ -153,11 +153,12 @@ fn split(o: Object, pts: Vec<[f64; 3]>, input: &SeamInput, depth: u32, out: &mut
         [x, y, input.floor.z_at(x, y) + o.top_h as f64],
     )
     .sqrt();
-    let Some((d, cut)) = (depth > 0)
-        .then(|| seam(&pts, pixel, SEAM_RATIO, input.sigma))
-        .flatten()
-        .or_else(|| (depth > 0).then(|| layer_step(&o, input)).flatten())
-    else {
+    let cut = if depth > 0 {
+        seam(&pts, pixel, SEAM_RATIO, input.sigma).or_else(|| layer_step(&o, input))
+    } else {
+        None
+    };
+    let Some((d, cut)) = cut else {
         out.push(o);
         return;
     };
@@ -207,10 +208,7 @@ fn seam(pts: &[[f64; 3]], pixel: f64, ratio: f64, sigma: f64) -> Option<([f64; 2
     if pts.len() < 40 {
         return None;
     }
-    let mut hull_pts: Vec<[f64; 2]> = pts.iter().map(|q| [q[0], q[1]]).collect();
-    let hull = convex_hull(&mut hull_pts);
-    let (normal, _) = min_width_direction(&hull)?;
-    let base = normal[1].atan2(normal[0]);
+    let base = narrowest_angle(pts)?;
     windowed_seam(pts, pixel, ratio, sigma, base).or_else(|| empty_band(pts, pixel, sigma, base))
 }
 
@@ -230,9 +228,16 @@ fn layer_step(o: &Object, input: &SeamInput) -> Option<([f64; 2], f64)> {
     if tops.len() < STEP_MIN_CELLS {
         return None;
     }
-    let mut xy: Vec<[f64; 2]> = tops.iter().map(|q| [q[0], q[1]]).collect();
+    let base = narrowest_angle(&tops)?;
+    height_step(&tops, hm.cell, input.sigma, base)
+}
+
+/// The angle of the narrowest direction of the xy of `pts` (its convex
+/// hull's), where the seam's directions start.
+fn narrowest_angle(pts: &[[f64; 3]]) -> Option<f64> {
+    let mut xy: Vec<[f64; 2]> = pts.iter().map(|q| [q[0], q[1]]).collect();
     let (normal, _) = min_width_direction(&convex_hull(&mut xy))?;
-    height_step(&tops, hm.cell, input.sigma, normal[1].atan2(normal[0]))
+    Some(normal[1].atan2(normal[0]))
 }
 
 /// The largest straight step in `tops` (cell centres and top heights over the
