@@ -35,7 +35,13 @@
 //!    guess also shifts the top face away from the camera along its rays, by
 //!    the error times the ray's slope, and the jaws land off the load's
 //!    middle (`stable`): the shading's height, lowered by
-//!    [`SHADING_HEIGHT_SHARE`], errs less either way.
+//!    [`SHADING_HEIGHT_SHARE`], errs less either way. A wall's pixels are
+//!    placed where their rays meet the wall, below the top. Components the
+//!    prediction puts far above the plane ([`MAX_LOAD_RISE`]: a hold's deck
+//!    and coaming) keep the prediction's height and lose their walls to it.
+//!    Hold rgb successes of 2250 (seeds 11–16, test splits) 607 → 667 with the
+//!    shading's height, 684 with the walls placed; bench rgb of 810 456 → 469
+//!    → 473; hold rgb frames' depth AbsRel 0.0504 → 0.0500 (seed 11).
 //! 4. Everything else near the plane lies on it, exactly: the plane is known,
 //!    and the prediction's ripples on it are what made phantom objects.
 //!
@@ -124,9 +130,19 @@ const SHADING_MAX_HEIGHT: f32 = 0.45;
 const SHADING_MIN_SEPARATION: f64 = 0.4;
 /// The shading's height is lowered to this share of itself: it errs high as
 /// often as low, and fingertips held above a load's top lose it outright.
-/// Successes as above (separation 0.4) for shares 0.4, 0.5, 0.6, 0.7, 0.8
-/// and 1.0: hold 621, 646, 664, 667, 649, 560; bench (0.6–0.8) 459, 469, 475.
+/// Successes as above (separation 0.4; walls on the plane, no structure
+/// limit) for shares 0.4, 0.5, 0.6, 0.7, 0.8 and 1.0: hold 621, 646, 664,
+/// 667, 649, 560; bench (0.6–0.8) 459, 469, 475.
 const SHADING_HEIGHT_SHARE: f32 = 0.7;
+/// A component the prediction lifts above this share of the camera's height
+/// is the hold's structure (deck, coaming, upper walls: 0.4–0.6), which the
+/// prediction sees well; loads stand below 0.15 of it, on the bench and in a
+/// hold. Its height stays the prediction's, and its walls are not placed.
+/// With the shading's height on every component, hold rgb frames' depth had an
+/// AbsRel of 0.076 (0.050 before the shading; a deck seen as one component was
+/// put at a tenth of its height), and with this limit 0.050 again; successes
+/// as above 667 → 666, at 0.15 662.
+const MAX_LOAD_RISE: f32 = 0.25;
 /// Fewest pixels each side of the split, top and walls, needs.
 const SHADING_MIN_SIDE_PIXELS: usize = 3;
 /// Least share of the component the top face keeps at a tried height.
@@ -227,20 +243,36 @@ pub fn refine_on_plane(
             .iter()
             .map(|&k| (raw[3 * k..3 * k + 3].iter().map(|&v| v as f32).sum::<f32>() + 3.0).ln())
             .collect();
-        let top = match height_from_shading(c, id, &brightness, &view) {
+        let mut rises: Vec<f32> = c.iter().map(|&k| rise[k]).collect();
+        let q = ((rises.len() - 1) as f64 * HEIGHT_QUANTILE).round() as usize;
+        let predicted = rises
+            .select_nth_unstable_by(q, |a, b| a.total_cmp(b))
+            .1
+            .max(MIN_OBJECT_HEIGHT);
+        let load = predicted <= MAX_LOAD_RISE;
+        let top = match height_from_shading(c, id, &brightness, &view).filter(|_| load) {
             Some(t) => (SHADING_HEIGHT_SHARE * t).max(MIN_OBJECT_HEIGHT),
-            None => {
-                let mut rises: Vec<f32> = c.iter().map(|&k| rise[k]).collect();
-                let q = ((rises.len() - 1) as f64 * HEIGHT_QUANTILE).round() as usize;
-                rises
-                    .select_nth_unstable_by(q, |a, b| a.total_cmp(b))
-                    .1
-                    .max(MIN_OBJECT_HEIGHT)
-            }
+            None => predicted,
         };
-        for (&k, on_top) in c.iter().zip(view.top_face(c, id, top)) {
+        let mut placed = vec![false; c.len()];
+        for ((&k, on_top), placed) in c.iter().zip(view.top_face(c, id, top)).zip(&mut placed) {
             if on_top {
                 out[k] = plane[k] * (1.0 - top);
+                *placed = true;
+            }
+        }
+        if load {
+            // A wall's pixel lies on the top face of every lower prism, down to
+            // the height where its ray meets the wall: placed there, not on the
+            // plane, the wall stands where it is.
+            for t in shading_heights().rev().filter(|&t| t < top) {
+                for ((&k, on_top), placed) in c.iter().zip(view.top_face(c, id, t)).zip(&mut placed)
+                {
+                    if on_top && !*placed {
+                        out[k] = plane[k] * (1.0 - t);
+                        *placed = true;
+                    }
+                }
             }
         }
     }
@@ -335,6 +367,13 @@ impl<'a> View<'a> {
     }
 }
 
+/// The heights [`height_from_shading`] tries, lowest first.
+fn shading_heights() -> impl DoubleEndedIterator<Item = f32> {
+    let ratio = SHADING_MAX_HEIGHT / SHADING_MIN_HEIGHT;
+    (0..SHADING_HEIGHTS)
+        .map(move |j| SHADING_MIN_HEIGHT * ratio.powf(j as f32 / (SHADING_HEIGHTS - 1) as f32))
+}
+
 /// The height (a share of the camera's) at which the side-face test splits
 /// component `c` into a top face and walls whose `brightness` (log of the
 /// channels' sum, per pixel of `c`) differs most, or `None` when no height explains
@@ -352,10 +391,8 @@ fn height_from_shading(c: &[usize], id: u32, brightness: &[f32], view: &View) ->
     if variance <= 1e-12 {
         return None;
     }
-    let ratio = SHADING_MAX_HEIGHT / SHADING_MIN_HEIGHT;
     let mut best: Option<(f64, f32)> = None;
-    for j in 0..SHADING_HEIGHTS {
-        let t = SHADING_MIN_HEIGHT * ratio.powf(j as f32 / (SHADING_HEIGHTS - 1) as f32);
+    for t in shading_heights() {
         let (mut n_top, mut sum_top) = (0usize, 0.0f64);
         for (&b, on_top) in brightness.iter().zip(view.top_face(c, id, t)) {
             if on_top {
@@ -566,17 +603,19 @@ mod tests {
         let on_square = |k: usize| on(square, k);
         assert!(raised.iter().all(|&k| on_square(k)));
         assert!(raised.len() > 1000, "{} pixels raised", raised.len());
-        // The square's top stands at least the minimum height, one height for all of it.
+        // The square's top stands at least the minimum height, one height for
+        // most of it; the rest is its wall towards the camera, below the top.
         let heights: Vec<f32> = raised
             .iter()
             .map(|&k| (plane[k] - depth[k]) / plane[k])
             .collect();
-        let (lo, hi) = heights
-            .iter()
-            .fold((f32::MAX, f32::MIN), |(a, b), &x| (a.min(x), b.max(x)));
+        let top = heights.iter().fold(f32::MIN, |a, &x| a.max(x));
+        assert!(top >= MIN_OBJECT_HEIGHT - 1e-5, "{top}");
+        let on_top = heights.iter().filter(|&&x| top - x < 1e-5).count();
         assert!(
-            lo >= MIN_OBJECT_HEIGHT - 1e-5 && hi - lo < 1e-5,
-            "{lo} {hi}"
+            on_top * 10 > heights.len() * 9,
+            "{on_top} of {}",
+            heights.len()
         );
         for k in (0..depth.len()).filter(|&k| !on_square(k)) {
             assert_eq!(depth[k], plane[k]);
@@ -653,15 +692,27 @@ mod tests {
         let mut depth = prediction(&[(260.0, 120.0, 0.15)]);
         refine_on_plane(&rgb, &mut depth, &cam, PLANE_Z, true).unwrap();
         let plane = plane_depth(&cam, 1.0);
-        let raised_columns: Vec<u32> = (0..depth.len())
-            .filter(|&k| depth[k] < plane[k])
-            .map(|k| (k % 320) as u32)
+        let height = |k: usize| (plane[k] - depth[k]) / plane[k];
+        let raised: Vec<usize> = (0..depth.len()).filter(|&k| depth[k] < plane[k]).collect();
+        let top = raised.iter().map(|&k| height(k)).fold(f32::MIN, f32::max);
+        let top_columns: Vec<u32> = raised
+            .iter()
+            .filter(|&&k| top - height(k) < 1e-5)
+            .map(|&k| (k % 320) as u32)
             .collect();
-        let first = *raised_columns.iter().min().unwrap();
-        let last = *raised_columns.iter().max().unwrap();
-        // The near (left) strip is dropped, the far edge kept.
-        assert!(first > 243, "first raised column {first}");
+        let first = *top_columns.iter().min().unwrap();
+        let last = *top_columns.iter().max().unwrap();
+        // The near (left) strip is no part of the top, the far edge is.
+        assert!(first > 243, "first top column {first}");
         assert_eq!(last, 279);
+        // The strip is the wall: lower than the top, lower still towards its foot.
+        let wall = |u: usize| height(120 * 320 + u);
+        assert!(
+            wall(240) < top && wall(241) < wall(243),
+            "{} {} {top}",
+            wall(240),
+            wall(243)
+        );
     }
 
     #[test]
