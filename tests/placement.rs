@@ -105,7 +105,8 @@ async fn rgb_and_sensor_fused_through_the_service() {
 }
 
 /// The RGB-only bar (>= 80 %). With depth model 2.1 (hold AbsRel 0.043,
-/// model/MODEL_CARD.md) it reaches 47.9 % here (50.0 % before the ninth pass outlined
+/// model/MODEL_CARD.md) it reaches 47.9 % here (the same with the twenty-second pass's
+/// heights from shading; 50.0 % before the ninth pass outlined
 /// low loads by their points above mid-height, 45.8 % before it ranked
 /// a hold's top layers twice their peers' size below them; 43.8 % before the eighth pass split
 /// loads side by side at their necks and sank the jaws below noisy tops; 39.6 %
