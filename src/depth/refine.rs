@@ -254,25 +254,29 @@ pub fn refine_on_plane(
             Some(t) => (SHADING_HEIGHT_SHARE * t).max(MIN_OBJECT_HEIGHT),
             None => predicted,
         };
-        let mut placed = vec![false; c.len()];
-        for ((&k, on_top), placed) in c.iter().zip(view.top_face(c, id, top)).zip(&mut placed) {
+        let mut walls = Vec::new();
+        for (&k, on_top) in c.iter().zip(view.top_face(c, id, top)) {
             if on_top {
                 out[k] = plane[k] * (1.0 - top);
-                *placed = true;
+            } else {
+                walls.push(k);
             }
         }
         if load {
             // A wall's pixel lies on the top face of every lower prism, down to
             // the height where its ray meets the wall: placed there, not on the
             // plane, the wall stands where it is.
+            let mut next = Vec::with_capacity(walls.len());
             for t in shading_heights().rev().filter(|&t| t < top) {
-                for ((&k, on_top), placed) in c.iter().zip(view.top_face(c, id, t)).zip(&mut placed)
-                {
-                    if on_top && !*placed {
+                next.clear();
+                for (&k, on_top) in walls.iter().zip(view.top_face(&walls, id, t)) {
+                    if on_top {
                         out[k] = plane[k] * (1.0 - t);
-                        *placed = true;
+                    } else {
+                        next.push(k);
                     }
                 }
+                std::mem::swap(&mut walls, &mut next);
             }
         }
     }
