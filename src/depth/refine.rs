@@ -249,10 +249,6 @@ pub fn refine_on_plane(
     let raw = rgb.as_raw();
     for (i, c) in objects.iter().enumerate() {
         let id = i as u32;
-        let brightness: Vec<f32> = c
-            .iter()
-            .map(|&k| (raw[3 * k..3 * k + 3].iter().map(|&v| v as f32).sum::<f32>() + 3.0).ln())
-            .collect();
         let mut rises: Vec<f32> = c.iter().map(|&k| rise[k]).collect();
         let q = ((rises.len() - 1) as f64 * HEIGHT_QUANTILE).round() as usize;
         let predicted = rises
@@ -260,8 +256,19 @@ pub fn refine_on_plane(
             .1
             .max(MIN_OBJECT_HEIGHT);
         let load = predicted <= MAX_LOAD_RISE;
-        let shaded = load && elongation(c, w) <= MAX_SHADING_ELONGATION;
-        let top = match height_from_shading(c, id, &brightness, &view).filter(|_| shaded) {
+        // Only loads that are no long thin crest are worth the shading's 40 passes.
+        let shaded = (load && elongation(c, w) <= MAX_SHADING_ELONGATION)
+            .then(|| {
+                let brightness: Vec<f32> = c
+                    .iter()
+                    .map(|&k| {
+                        (raw[3 * k..3 * k + 3].iter().map(|&v| v as f32).sum::<f32>() + 3.0).ln()
+                    })
+                    .collect();
+                height_from_shading(c, id, &brightness, &view)
+            })
+            .flatten();
+        let top = match shaded {
             Some(t) => (SHADING_HEIGHT_SHARE * t).max(MIN_OBJECT_HEIGHT),
             None => predicted,
         };
