@@ -89,6 +89,7 @@ fn bench_plan(c: &mut Criterion) {
                     max_grasps: 5,
                     sensor_valid: None,
                     prediction_only: false,
+                    unit_height: None,
                 })
             })
         });

@@ -26,30 +26,44 @@ for scenario in bench hold; do
             --mode "$mode" --out "$OUT/${scenario}_${mode}"
     done
 done
+# The hold with sensor depth again, each request carrying the stowage plan's unit
+# height (unit_height_m), as a crane system that knows its cargo sends it. These runs
+# report only; the service's calibration maps come from the runs above.
+for mode in rgbd depth; do
+    target/release/quaygrasp eval --scenario hold --scenes 375 --seed 11 \
+        --calibration-scenes 1875 --unit-height-hint \
+        --mode "$mode" --out "$OUT/hold_${mode}_unit_height"
+done
 python3 - "$OUT" <<'PY'
 import json, os, sys
 out = sys.argv[1]
 maps, rows = {}, []
+
+def row(scenario, mode, d):
+    r = json.load(open(os.path.join(d, "results.json")))
+    o = r["overall"]
+    worst = min(r["classes"].items(), key=lambda kv: kv[1]["success_rate"])
+    return {"scenario": scenario, "mode": mode, "attempts": o["attempts"],
+            "success_rate": o["success_rate"], "pose_accuracy": o["pose_accuracy"],
+            "ece": o["ece"], "ece_raw": o["ece_raw"], "worst_class": worst[0],
+            "worst_class_success": worst[1]["success_rate"],
+            "dig_success": r["classes"].get("bulk", {}).get("success_rate"),
+            "no_passing_pick": o["no_passing_pick"],
+            "depth_abs_rel": r["depth"]["abs_rel"], "wall_s": r["wall_s"]}
+
 for scenario in ("bench", "hold"):
     for mode in ("rgb", "rgbd", "depth"):
         d = os.path.join(out, f"{scenario}_{mode}")
-        r = json.load(open(os.path.join(d, "results.json")))
         maps[f"{scenario}/{mode}"] = json.load(open(os.path.join(d, "calibration.json")))
-        o = r["overall"]
-        worst = min(r["classes"].items(), key=lambda kv: kv[1]["success_rate"])
-        rows.append({"scenario": scenario, "mode": mode, "attempts": o["attempts"],
-                     "success_rate": o["success_rate"], "pose_accuracy": o["pose_accuracy"],
-                     "ece": o["ece"], "ece_raw": o["ece_raw"], "worst_class": worst[0],
-                     "worst_class_success": worst[1]["success_rate"],
-                     "dig_success": r["classes"].get("bulk", {}).get("success_rate"),
-                     "no_passing_pick": o["no_passing_pick"],
-                     "depth_abs_rel": r["depth"]["abs_rel"], "wall_s": r["wall_s"]})
+        rows.append(row(scenario, mode, d))
+for mode in ("rgbd", "depth"):
+    rows.append(row("hold", mode + "+unit_height", os.path.join(out, f"hold_{mode}_unit_height")))
 json.dump({"maps": maps}, open("model/calibration.json", "w"), indent=1)
 json.dump(rows, open(os.path.join(out, "summary.json"), "w"), indent=1)
 for x in rows:
     pose = "n/a" if x["pose_accuracy"] is None else "%.1f %%" % (100 * x["pose_accuracy"])
     dig = "" if x["dig_success"] is None else "  dig %.1f %%" % (100 * x["dig_success"])
-    print("%-5s %-5s success %5.1f %%  pose %s  ECE %.3f (raw %.3f)  worst %s %.0f %%%s  no passing pick %d" % (
+    print("%-5s %-17s success %5.1f %%  pose %s  ECE %.3f (raw %.3f)  worst %s %.0f %%%s  no passing pick %d" % (
         x["scenario"], x["mode"], 100 * x["success_rate"], pose, x["ece"], x["ece_raw"],
         x["worst_class"], 100 * x["worst_class_success"], dig, x["no_passing_pick"]))
 PY

@@ -142,6 +142,7 @@ fn plan_measured(
         max_grasps,
         sensor_valid: valid,
         prediction_only: false,
+        unit_height: None,
     })
 }
 
@@ -173,6 +174,7 @@ fn plan_depth(
         max_grasps: 5,
         sensor_valid: None,
         prediction_only,
+        unit_height: None,
     })
 }
 
@@ -1166,6 +1168,63 @@ fn assert_eval_attempt_passes(
     );
 }
 
+/// Stacks of sacks from the eval (hold seeds 11–15, sensor depth): the tiers
+/// stand flush and the depth shows one tall load, so without the stowage
+/// plan's unit height the jaws grip 60 % of the whole stack and their tips
+/// reach into the sack below, which stands a centimetre or two out of line
+/// (`collision`). With `unit_height_m` the tips stay inside the top sack and
+/// the top grasp passes the eval's judge.
+#[test]
+fn a_stack_of_sacks_is_gripped_within_its_top_sack_given_the_unit_height() {
+    use quaygrasp::eval::{attempt, judge, request, stowage_unit_height, Mode};
+    use quaygrasp::service::{reconstruct_and_plan, request::validate};
+    for (seed, k) in [(11, 358), (12, 58), (13, 333), (15, 208)] {
+        let frame = attempt(Scenario::Hold, seed, k, true);
+        let top_sack = frame
+            .scene
+            .objects
+            .iter()
+            .max_by(|a, b| a.stack_level.cmp(&b.stack_level))
+            .unwrap();
+        assert_eq!(top_sack.class, "sack");
+        assert!(
+            top_sack.stack_level >= 1,
+            "seed {seed}, attempt {k}: not a stack"
+        );
+        let unit = stowage_unit_height(&frame.scene).unwrap();
+        let top_z = top_sack.pose.translation[2] + unit / 2.0;
+        let plan = |hint: Option<f64>| {
+            let mut raw = request(&frame, Mode::Depth);
+            raw.unit_height_m = hint;
+            let decoded = validate(raw, &Default::default(), 5).unwrap();
+            let planned = reconstruct_and_plan(decoded, None).unwrap();
+            planned.grasps.into_iter().next().expect("a grasp")
+        };
+        // The fingertips: the grasp centre is midway down the grip.
+        let tip = |g: &quaygrasp::grasp::Grasp| g.position[2] - g.features.grip_depth / 2.0;
+        let without = plan(None);
+        assert!(
+            tip(&without) < top_z - unit,
+            "seed {seed}, attempt {k}: without the hint the tips stop at {:.3}, above the sack below ({:.3})",
+            tip(&without),
+            top_z - unit
+        );
+        let with = plan(Some(unit));
+        assert!(
+            tip(&with) > top_z - unit,
+            "seed {seed}, attempt {k}: tips at {:.3}, below the top sack's bottom {:.3}",
+            tip(&with),
+            top_z - unit
+        );
+        let verdict = judge::judge(&frame.scene, &with);
+        assert!(
+            verdict.success(),
+            "seed {seed}, attempt {k}: {:?}",
+            verdict.failed
+        );
+    }
+}
+
 /// The expectation that an eval scene's first load is a steel coil stowed
 /// `variant` ("lying" or "standing").
 fn steel_coil(variant: &'static str) -> impl Fn(&quaygrasp::sim::scene::SceneObject) {
@@ -1535,6 +1594,7 @@ fn all_invalid_depth_gives_an_empty_plan() {
         max_grasps: 0,
         sensor_valid: None,
         prediction_only: false,
+        unit_height: None,
     });
     assert!(zero.grasps.is_empty());
 }
@@ -1682,6 +1742,7 @@ fn plan_frame_as(frame: &sim::Frame, sensor: bool, prediction_only: bool) -> Pla
         max_grasps: 5,
         sensor_valid: None,
         prediction_only,
+        unit_height: None,
     })
 }
 

@@ -62,6 +62,7 @@ fn request(f: &sim::Frame, with_rgb: bool, with_depth: bool) -> RawPlanRequest {
         workspace: s.structure.as_ref().map(Workspace::from),
         floor_z: s.structure.as_ref().map(|st| st.floor_z),
         max_grasps: Some(5),
+        unit_height_m: None,
     }
 }
 

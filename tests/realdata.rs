@@ -269,6 +269,7 @@ impl Scene {
             workspace: Some(self.workspace),
             floor_z: Some(self.workspace.hold_min[2]),
             max_grasps: Some(5),
+            unit_height_m: None,
         }
     }
 

@@ -37,7 +37,7 @@ fn wild(r: &mut Rng, v: f64) -> f64 {
 }
 
 /// Fields a request error may name.
-const FIELDS: [&str; 7] = [
+const FIELDS: [&str; 8] = [
     "rgb",
     "depth",
     "camera",
@@ -45,6 +45,7 @@ const FIELDS: [&str; 7] = [
     "workspace",
     "floor_z",
     "max_grasps",
+    "unit_height_m",
 ];
 
 #[test]
@@ -173,6 +174,8 @@ fn wild_requests_get_a_finite_plan_or_an_invalid_argument_and_never_a_panic() {
             workspace: ws,
             floor_z,
             max_grasps,
+            // The stowage plan's unit height on every third request, wild on some.
+            unit_height_m: (it % 3 == 0).then(|| wild(&mut r, 0.2)),
         };
         let case = format!("request {it}, edits {edits:?}: {raw:?}");
         let case = &case[..case.len().min(600)];

@@ -537,6 +537,14 @@ async fn bad_inputs_get_invalid_argument_naming_the_field() {
         ),
         ("max_grasps", Box::new(|v| v["max_grasps"] = 1000.into())),
         (
+            "unit_height_m",
+            Box::new(|v| v["unit_height_m"] = (-0.2).into()),
+        ),
+        (
+            "unit_height_m",
+            Box::new(|v| v["unit_height_m"] = 40.0.into()),
+        ),
+        (
             "workspace.hold_min",
             Box::new(
                 |v| v["workspace"] = serde_json::json!({"hold_min": [5, 0, 0], "hold_max": [1, 1, 1], "hatch_min": [0, 0], "hatch_max": [1, 1], "hatch_z": 1}),
@@ -644,6 +652,11 @@ async fn bad_inputs_get_invalid_argument_naming_the_field() {
                 r.workspace = None;
             }),
         ),
+        (
+            "unit_height_m",
+            Box::new(|r| r.unit_height_m = Some(f64::NAN)),
+        ),
+        ("unit_height_m", Box::new(|r| r.unit_height_m = Some(0.0))),
         (
             "workspace.hold_min",
             Box::new(|r| {

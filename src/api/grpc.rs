@@ -121,6 +121,7 @@ pub fn raw_request(
             workspace,
             floor_z: req.floor_z,
             max_grasps: Some(req.max_grasps),
+            unit_height_m: req.unit_height_m,
         },
         timeout,
     ))

@@ -60,6 +60,8 @@ pub struct JsonPlanRequest {
     pub floor_z: Option<f64>,
     pub max_grasps: Option<u32>,
     pub timeout_ms: Option<u64>,
+    /// Height of one unit load, from the stowage plan (optional).
+    pub unit_height_m: Option<f64>,
 }
 
 fn decode_b64(
@@ -144,6 +146,7 @@ pub fn raw_request(
             workspace: req.workspace,
             floor_z: req.floor_z,
             max_grasps: req.max_grasps,
+            unit_height_m: req.unit_height_m,
         },
         req.timeout_ms.map(Duration::from_millis),
     ))

@@ -120,7 +120,9 @@ pub fn document() -> Value {
                         },
                         "floor_z": {"type": "number", "description": "Reference plane height (tank top or table); default workspace.hold_min[2] or 0"},
                         "max_grasps": {"type": "integer", "minimum": 0, "maximum": crate::service::request::MAX_GRASPS_LIMIT},
-                        "timeout_ms": {"type": "integer", "minimum": 0, "description": "Capped by the server"}
+                        "timeout_ms": {"type": "integer", "minimum": 0, "description": "Capped by the server"},
+                        "unit_height_m": {"type": "number", "exclusiveMinimum": 0, "maximum": crate::service::request::MAX_UNIT_HEIGHT_M,
+                                          "description": "Height of one unit load of the cargo in view, from the stowage plan: with measured depth, a load taller than 1.5 units is a stack and the jaws grip within its top unit"}
                     }
                 },
                 "Grasp": {

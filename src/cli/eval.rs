@@ -44,6 +44,11 @@ pub struct EvalArgs {
     /// Execution provider: cpu or cuda.
     #[arg(long, default_value = "cpu")]
     provider: String,
+    /// Send each request the stowage plan's unit height (`unit_height_m`: the
+    /// tallest unit load in the scene), as a crane system that knows its cargo
+    /// would. Off by default: the protocol's figures are without it.
+    #[arg(long)]
+    unit_height_hint: bool,
 }
 
 pub fn run(args: EvalArgs) -> Result<()> {
@@ -69,6 +74,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
         mode: args.mode,
         calibration_scenes: args.calibration_scenes,
         gallery: args.gallery,
+        unit_height_hint: args.unit_height_hint,
     };
     let results = runtime.block_on(async {
         let batcher = Batcher::start(

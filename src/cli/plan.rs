@@ -36,6 +36,10 @@ pub struct PlanArgs {
     /// Grasps to print.
     #[arg(long, default_value_t = 5)]
     max_grasps: u32,
+    /// Height of one unit load, metres, from the stowage plan (the request's
+    /// `unit_height_m`): with measured depth, stacks are gripped within their top unit.
+    #[arg(long)]
+    unit_height: Option<f64>,
     /// ONNX Runtime intra-op threads.
     #[arg(long, default_value_t = 2)]
     threads: usize,
@@ -151,6 +155,7 @@ pub fn request_from_files(
         workspace,
         floor_z,
         max_grasps: Some(max_grasps),
+        unit_height_m: None,
     })
 }
 
@@ -165,7 +170,7 @@ pub fn run(args: PlanArgs) -> Result<()> {
         .as_deref()
         .map(|p| read_json(p, "--gripper"))
         .transpose()?;
-    let raw = request_from_files(
+    let mut raw = request_from_files(
         args.rgb.as_deref(),
         args.depth.as_deref(),
         args.depth_unit,
@@ -173,6 +178,7 @@ pub fn run(args: PlanArgs) -> Result<()> {
         gripper,
         args.max_grasps,
     )?;
+    raw.unit_height_m = args.unit_height;
     let plan = if args.rgb.is_none() {
         // Depth only: no model to load; the same validation and planner.
         let decoded = service::request::validate(raw, &DecodeLimits::default(), 5)

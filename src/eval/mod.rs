@@ -272,6 +272,8 @@ pub struct EvalConfig {
     pub calibration_scenes: usize,
     /// Failure-gallery size.
     pub gallery: usize,
+    /// Requests carry the stowage plan's unit height ([`stowage_unit_height`]).
+    pub unit_height_hint: bool,
 }
 
 /// A split's attempts with their pictures kept for the gallery.
@@ -310,7 +312,21 @@ pub fn request(frame: &sim::Frame, mode: Mode) -> RawPlanRequest {
         workspace: s.structure.as_ref().map(Workspace::from),
         floor_z: s.structure.as_ref().map(|st| st.floor_z).or(s.table_z),
         max_grasps: Some(5),
+        unit_height_m: None,
     }
+}
+
+/// What a stowage plan would say of the unit loads in `scene`: the tallest
+/// one's height (a consignment's units share a size; where side-by-side
+/// units differ, the tallest bounds every grip). None for bulk and bare scenes.
+pub fn stowage_unit_height(scene: &sim::scene::Scene) -> Option<f64> {
+    let z = nalgebra::Vector3::z();
+    scene
+        .objects
+        .iter()
+        .filter(|o| o.heap.is_none())
+        .map(|o| judge::extent_along(o, &z))
+        .reduce(f64::max)
 }
 
 /// The `k`-th attempt's frame of a `scenario` eval split with `seed` (sensor
@@ -366,7 +382,10 @@ async fn run_split(
         let mut jobs = Vec::with_capacity(frames.len());
         for (f, _) in &frames {
             let engine = engine.clone();
-            let raw = request(f, cfg.mode);
+            let mut raw = request(f, cfg.mode);
+            if cfg.unit_height_hint {
+                raw.unit_height_m = stowage_unit_height(&f.scene);
+            }
             jobs.push(tokio::spawn(async move {
                 let deadline = tokio::time::Instant::now() + Duration::from_secs(120);
                 engine.plan_with_depth(raw, deadline).await
@@ -469,6 +488,8 @@ fn tally<'a>(attempts: impl IntoIterator<Item = &'a Attempt>) -> Tally {
 pub struct Results {
     pub scenario: &'static str,
     pub mode: &'static str,
+    /// Whether requests carried the stowage plan's unit height.
+    pub unit_height_hint: bool,
     pub seed: u64,
     pub scenes: usize,
     pub classes: BTreeMap<String, Tally>,
@@ -595,6 +616,7 @@ pub async fn run(engine: Arc<Engine>, cfg: &EvalConfig, out: &Path) -> Result<Re
     let results = Results {
         scenario: cfg.scenario.name(),
         mode: cfg.mode.name(),
+        unit_height_hint: cfg.unit_height_hint,
         seed: cfg.seed,
         scenes: cfg.scenes,
         classes: classes.into_iter().map(|(k, v)| (k, tally(v))).collect(),

@@ -312,6 +312,9 @@ pub struct PlanRequest<'a> {
     /// shapes are then not evidence enough to dig cargo that segments as
     /// unit loads (a prediction rounds loads into heap-like mounds).
     pub prediction_only: bool,
+    /// Height of one unit load (the stowage plan's), if known: a stack's
+    /// tiers stand flush, and the depth shows one tall load.
+    pub unit_height: Option<f64>,
 }
 
 /// A unit-load pick or a bulk bite.
@@ -439,6 +442,9 @@ pub(crate) struct Params {
     /// their true height (src/depth/refine.rs), and jaws that stopped there
     /// fell short (hold rgb seed 11, both splits: 23 of 750 lost).
     pub measured_heights: bool,
+    /// Height of one unit load, if the request names it: no grip goes
+    /// deeper than that unit calls for.
+    pub unit_height: Option<f64>,
 }
 
 /// Shared inputs of the candidate generators.
@@ -750,6 +756,7 @@ pub fn plan(req: &PlanRequest) -> PlanOutput {
         min_grip: 0.15 * fd,
         point_tol: 2.0 * sigma + 1e-4,
         measured_heights: !req.prediction_only,
+        unit_height: req.unit_height.filter(|h| h.is_finite() && *h > 0.0),
     };
     let d = &mut out.diagnostics;
     d.cell_size = cell;

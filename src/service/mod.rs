@@ -162,6 +162,8 @@ pub struct Decoded {
     pub workspace: Option<Workspace>,
     pub floor_z: f64,
     pub max_grasps: usize,
+    /// Height of one unit load, from the request's stowage-plan hint.
+    pub unit_height: Option<f64>,
 }
 
 fn ms(d: Duration) -> f64 {
@@ -536,6 +538,7 @@ pub fn reconstruct_and_plan(
         max_grasps: d.max_grasps,
         sensor_valid: measured.as_deref(),
         prediction_only: source == DepthSource::Predicted,
+        unit_height: d.unit_height,
     });
     Ok(Planned {
         frame_id: d.frame_id,

@@ -52,7 +52,15 @@ pub struct RawPlanRequest {
     pub floor_z: Option<f64>,
     /// 0 or None: the server default.
     pub max_grasps: Option<u32>,
+    /// Height of one unit load of the cargo in view, metres, as the stowage
+    /// plan gives it (bags, bales, crates in tiers): the jaws then grip within
+    /// the top unit of a stack whose tiers the depth cannot tell apart.
+    pub unit_height_m: Option<f64>,
 }
+
+/// Tallest unit load a stowage plan may name, metres (a 40 ft flat rack
+/// stands 2.6 m; a hold is at most about 25 m deep).
+pub const MAX_UNIT_HEIGHT_M: f64 = 25.0;
 
 /// Most grasps one reply may carry.
 pub const MAX_GRASPS_LIMIT: u32 = 100;
@@ -271,6 +279,19 @@ pub fn validate(
         }
         n => n as usize,
     };
+    let unit_height = raw
+        .unit_height_m
+        .map(|h| {
+            let h = positive("unit_height_m", h)?;
+            if h > MAX_UNIT_HEIGHT_M {
+                return Err(ServiceError::invalid(
+                    "unit_height_m",
+                    format!("must be at most {MAX_UNIT_HEIGHT_M} m, got {h}"),
+                ));
+            }
+            Ok(h)
+        })
+        .transpose()?;
     Ok(Decoded {
         frame_id: raw.frame_id,
         rgb,
@@ -280,5 +301,6 @@ pub fn validate(
         workspace,
         floor_z,
         max_grasps,
+        unit_height,
     })
 }
