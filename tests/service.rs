@@ -70,6 +70,16 @@ async fn real_model_over_grpc_and_http() {
     }
     assert_eq!(ids, (0..6).map(|i| format!("s{i}")).collect::<Vec<_>>());
 
+    // The stowage plan's unit height is taken on both protocols.
+    let mut req = pb_request(&frames[0], "u0", true);
+    req.unit_height_m = Some(0.5);
+    let r = client.plan(req).await.unwrap().into_inner();
+    assert_eq!(r.frame_id, "u0");
+    let mut json = json_request(&frames[0], "u1", true);
+    json["unit_height_m"] = 0.5.into();
+    let (status, _, body) = post_plan(server.http_addr, &serde_json::to_vec(&json).unwrap()).await;
+    assert_eq!(status, 200, "{}", String::from_utf8_lossy(&body));
+
     // HTTP JSON with base64.
     let body = serde_json::to_vec(&json_request(&frames[2], "h0", true)).unwrap();
     let (status, _, body) = post_plan(server.http_addr, &body).await;
