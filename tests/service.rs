@@ -184,7 +184,17 @@ async fn real_model_over_grpc_and_http() {
     ] {
         assert!(doc["paths"][path].is_object(), "openapi lacks {path}");
     }
-    // Every field a served plan and grasp carries is documented.
+    // Every field of a request and of a served plan and grasp is documented.
+    let documented = &doc["components"]["schemas"]["PlanRequest"]["properties"];
+    let mut request = json_request(&frames[0], "doc", true);
+    request["unit_height_m"] = 0.5.into();
+    request["timeout_ms"] = 1000.into();
+    for key in request.as_object().unwrap().keys() {
+        assert!(
+            documented[key].is_object(),
+            "openapi's PlanRequest lacks {key}"
+        );
+    }
     let documented = &doc["components"]["schemas"]["Plan"]["properties"];
     for key in plan.as_object().unwrap().keys() {
         assert!(documented[key].is_object(), "openapi's Plan lacks {key}");

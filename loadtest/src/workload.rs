@@ -126,6 +126,7 @@ pub fn pb_request(f: &Workframe, with_depth: bool, timeout_ms: u64) -> pb::PlanR
         max_grasps: 5,
         timeout_ms: timeout_ms.min(u64::from(u32::MAX)) as u32,
         floor_z: s.structure.as_ref().map(|h| h.floor_z),
+        unit_height_m: None,
     }
 }
 

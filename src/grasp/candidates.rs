@@ -12,8 +12,10 @@
 //! - the jaws open to `width` plus a clearance (at most `max_opening`) and
 //!   descend as deep as the height map under their swept footprint allows,
 //!   at most `finger_depth`, and with measured depth no deeper than the
-//!   load's height calls for (`grip_for_height`); a grip shallower than
-//!   `min_grip` is a collision;
+//!   load's height calls for (`grip_for_height`), or one unit's where the
+//!   request gives the stowage plan's unit height and the load stands as a
+//!   stack of them (`stack_unit`); a grip shallower than `min_grip` is a
+//!   collision;
 //! - with a workspace, every jaw corner must lie inside the hatch opening;
 //! - in a hold (a request with a workspace), a top layer about twice the size
 //!   of its peers (layers of about its height, seen whole) loses confidence:
