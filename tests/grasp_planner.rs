@@ -1149,23 +1149,33 @@ fn assert_eval_attempt_passes(
     k: usize,
     expect: impl Fn(&quaygrasp::sim::scene::SceneObject),
 ) {
-    use quaygrasp::eval::{attempt, judge, request, Mode};
-    use quaygrasp::service::{reconstruct_and_plan, request::validate};
+    use quaygrasp::eval::{attempt, judge};
     let frame = attempt(Scenario::Hold, seed, k, true);
     expect(&frame.scene.objects[0]);
-    let decoded = validate(request(&frame, Mode::Depth), &Default::default(), 5).unwrap();
-    let planned = reconstruct_and_plan(decoded, None).unwrap();
-    let top = planned
-        .grasps
-        .first()
+    let top = eval_top_grasp(&frame, None)
         .unwrap_or_else(|| panic!("seed {seed}, attempt {k}: no grasp"));
-    let verdict = judge::judge(&frame.scene, top);
+    let verdict = judge::judge(&frame.scene, &top);
     assert!(
         verdict.success(),
         "seed {seed}, attempt {k}: {:?} (width {:.2})",
         verdict.failed,
         top.width
     );
+}
+
+/// The top grasp the service plans for an eval frame from its sensor depth
+/// (speckle fill included), the request carrying `unit_height_m` if given.
+fn eval_top_grasp(
+    frame: &sim::Frame,
+    unit_height_m: Option<f64>,
+) -> Option<quaygrasp::grasp::Grasp> {
+    use quaygrasp::eval::{request, Mode};
+    use quaygrasp::service::{reconstruct_and_plan, request::validate};
+    let mut raw = request(frame, Mode::Depth);
+    raw.unit_height_m = unit_height_m;
+    let decoded = validate(raw, &Default::default(), 5).unwrap();
+    let planned = reconstruct_and_plan(decoded, None).unwrap();
+    planned.grasps.into_iter().next()
 }
 
 /// Stacks of sacks from the eval (hold seeds 11–15, sensor depth): the tiers
@@ -1176,8 +1186,7 @@ fn assert_eval_attempt_passes(
 /// the top grasp passes the eval's judge.
 #[test]
 fn a_stack_of_sacks_is_gripped_within_its_top_sack_given_the_unit_height() {
-    use quaygrasp::eval::{attempt, judge, request, stowage_unit_height, Mode};
-    use quaygrasp::service::{reconstruct_and_plan, request::validate};
+    use quaygrasp::eval::{attempt, judge, stowage_unit_height};
     for (seed, k) in [(11, 358), (12, 58), (13, 333), (15, 208)] {
         let frame = attempt(Scenario::Hold, seed, k, true);
         let top_sack = frame
@@ -1193,13 +1202,7 @@ fn a_stack_of_sacks_is_gripped_within_its_top_sack_given_the_unit_height() {
         );
         let unit = stowage_unit_height(&frame.scene).unwrap();
         let top_z = top_sack.pose.translation[2] + unit / 2.0;
-        let plan = |hint: Option<f64>| {
-            let mut raw = request(&frame, Mode::Depth);
-            raw.unit_height_m = hint;
-            let decoded = validate(raw, &Default::default(), 5).unwrap();
-            let planned = reconstruct_and_plan(decoded, None).unwrap();
-            planned.grasps.into_iter().next().expect("a grasp")
-        };
+        let plan = |hint: Option<f64>| eval_top_grasp(&frame, hint).expect("a grasp");
         // The fingertips: the grasp centre is midway down the grip.
         let tip = |g: &quaygrasp::grasp::Grasp| g.position[2] - g.features.grip_depth / 2.0;
         let without = plan(None);
