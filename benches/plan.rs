@@ -90,6 +90,7 @@ fn bench_plan(c: &mut Criterion) {
                     sensor_valid: None,
                     prediction_only: false,
                     unit_height: None,
+                    rgb: None,
                 })
             })
         });

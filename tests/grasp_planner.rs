@@ -143,6 +143,7 @@ fn plan_measured(
         sensor_valid: valid,
         prediction_only: false,
         unit_height: None,
+        rgb: None,
     })
 }
 
@@ -175,6 +176,7 @@ fn plan_depth(
         sensor_valid: None,
         prediction_only,
         unit_height: None,
+        rgb: None,
     })
 }
 
@@ -1152,7 +1154,7 @@ fn assert_eval_attempt_passes(
     use quaygrasp::eval::{attempt, judge};
     let frame = attempt(Scenario::Hold, seed, k, true);
     expect(&frame.scene.objects[0]);
-    let top = eval_top_grasp(&frame, None)
+    let top = eval_top_grasp(&frame, None, false)
         .unwrap_or_else(|| panic!("seed {seed}, attempt {k}: no grasp"));
     let verdict = judge::judge(&frame.scene, &top);
     assert!(
@@ -1164,15 +1166,21 @@ fn assert_eval_attempt_passes(
 }
 
 /// The top grasp the service plans for an eval frame from its sensor depth
-/// (speckle fill included), the request carrying `unit_height_m` if given.
+/// (speckle fill included), the request carrying `unit_height_m` if given,
+/// and the colour image too `with_rgb` (no depth model: the sensor's depth
+/// alone is planned on, the image's edges outlining the loads).
 fn eval_top_grasp(
     frame: &sim::Frame,
     unit_height_m: Option<f64>,
+    with_rgb: bool,
 ) -> Option<quaygrasp::grasp::Grasp> {
     use quaygrasp::eval::{request, Mode};
     use quaygrasp::service::{reconstruct_and_plan, request::validate};
     let mut raw = request(frame, Mode::Depth);
     raw.unit_height_m = unit_height_m;
+    if with_rgb {
+        raw.rgb = request(frame, Mode::Rgbd).rgb;
+    }
     let decoded = validate(raw, &Default::default(), 5).unwrap();
     let planned = reconstruct_and_plan(decoded, None).unwrap();
     planned.grasps.into_iter().next()
@@ -1202,7 +1210,7 @@ fn a_stack_of_sacks_is_gripped_within_its_top_sack_given_the_unit_height() {
         );
         let unit = stowage_unit_height(&frame.scene).unwrap();
         let top_z = top_sack.pose.translation[2] + unit / 2.0;
-        let plan = |hint: Option<f64>| eval_top_grasp(&frame, hint).expect("a grasp");
+        let plan = |hint: Option<f64>| eval_top_grasp(&frame, hint, false).expect("a grasp");
         // The fingertips: the grasp centre is midway down the grip.
         let tip = |g: &quaygrasp::grasp::Grasp| g.position[2] - g.features.grip_depth / 2.0;
         let without = plan(None);
@@ -1224,6 +1232,40 @@ fn a_stack_of_sacks_is_gripped_within_its_top_sack_given_the_unit_height() {
             verdict.success(),
             "seed {seed}, attempt {k}: {:?}",
             verdict.failed
+        );
+    }
+}
+
+/// Low sacks under sensor noise of several σ of their height, from the eval
+/// (hold seeds 13 and 14): the depth's outline is loose, its convex hull lies
+/// 20–40° off the sack's faces, and the jaws close across a corner (the
+/// judge's `axis`). The colour image outlines the sack to a pixel, and with
+/// it the jaws close across a face and the judge passes the grasp.
+#[test]
+fn a_low_sack_is_closed_across_its_faces_where_the_request_sends_the_image() {
+    use quaygrasp::eval::judge::Rule;
+    use quaygrasp::eval::{attempt, judge};
+    for (seed, k) in [(13, 232), (14, 181)] {
+        let frame = attempt(Scenario::Hold, seed, k, true);
+        let judged = |with_rgb| {
+            let g = eval_top_grasp(&frame, None, with_rgb).expect("a grasp");
+            let v = judge::judge(&frame.scene, &g);
+            let class = v.target.map(|id| {
+                let o = frame.scene.objects.iter().find(|o| o.id == id).unwrap();
+                o.class.clone()
+            });
+            (v.failed, class)
+        };
+        let (without, class) = judged(false);
+        assert_eq!(class.as_deref(), Some("sack"), "seed {seed}, attempt {k}");
+        assert!(
+            without.contains(&Rule::Axis),
+            "seed {seed}, attempt {k}: without the image {without:?}"
+        );
+        let (with, _) = judged(true);
+        assert!(
+            with.is_empty(),
+            "seed {seed}, attempt {k}: with the image {with:?}"
         );
     }
 }
@@ -1598,6 +1640,7 @@ fn all_invalid_depth_gives_an_empty_plan() {
         sensor_valid: None,
         prediction_only: false,
         unit_height: None,
+        rgb: None,
     });
     assert!(zero.grasps.is_empty());
 }
@@ -1746,6 +1789,7 @@ fn plan_frame_as(frame: &sim::Frame, sensor: bool, prediction_only: bool) -> Pla
         sensor_valid: None,
         prediction_only,
         unit_height: None,
+        rgb: None,
     })
 }
 

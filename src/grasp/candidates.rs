@@ -5,6 +5,10 @@
 //! xy. Jaws are tried closing across the narrowest direction first (across
 //! the crown of a round top) and then at five more yaws 30° apart, because a
 //! neighbour or a wall that blocks one direction often leaves another free.
+//! Where the request sent the colour image and the depth outlines a load
+//! loosely (a low load under noise, or a prediction), the faces its image
+//! edges agree on ([`super::edges`]) set the first yaw when they lie more
+//! than [`FACE_AGREEMENT`] off the hull's, and yaws off them are fallbacks.
 //! For each yaw:
 //! - `width` is the points' extent along the closing axis, rejected above
 //!   the gripper's maximum opening (on an arc of a ring, the ring's outer
@@ -26,6 +30,7 @@
 //! closing wins (see there).
 
 use super::collision::{sweep, JawBox, Sweep, Visibility};
+use super::edges::FaceVotes;
 use super::fit::{
     convex_hull, min_width_direction, Moments, PlaneFit, PrincipalAxes, QuadricMoments,
 };
@@ -241,22 +246,34 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
     } else {
         vec![None; objs.len()]
     };
+    let faces = image_faces(ctx, &layer_points, &fits);
+    // Per object, whether the image's faces set its yaws.
+    let mut image_set = vec![false; objs.len()];
     let dirs: Vec<[[f64; 2]; YAW_SAMPLES]> = fits
         .iter()
         .zip(objs)
         .zip(&crowns)
-        .map(|((f, o), crown)| {
+        .zip(&faces)
+        .zip(image_set.iter_mut())
+        .map(|((((f, o), crown), face), set)| {
             scratch.clear();
             scratch.extend(o.cells.iter().map(|&c| {
                 let (x, y) = hm.centre(c as usize);
                 [x, y]
             }));
             let hull = convex_hull(&mut scratch);
-            let base = match (crown, min_width_direction(&hull), f) {
-                (Some(a), _, _) => a[1].atan2(a[0]),
-                (None, Some((n, _)), _) => n[1].atan2(n[0]),
-                (None, None, Some(f)) => f.axes.angle + std::f64::consts::FRAC_PI_2,
-                (None, None, None) => 0.0,
+            let hull_dir = min_width_direction(&hull).map(|(n, _)| n[1].atan2(n[0]));
+            let base = match (crown, face, hull_dir, f) {
+                (Some(a), _, _, _) => a[1].atan2(a[0]),
+                // Of the image's two face directions, the one nearer the
+                // hull's narrowest comes first.
+                (None, Some(phi), hull, _) if faces_override_hull(*phi, hull) => {
+                    *set = true;
+                    nearer_face(*phi, hull.unwrap_or(*phi))
+                }
+                (None, _, Some(n), _) => n,
+                (None, _, None, Some(f)) => f.axes.angle + std::f64::consts::FRAC_PI_2,
+                (None, _, None, None) => 0.0,
             };
             std::array::from_fn(|k| {
                 let a = base + k as f64 * std::f64::consts::PI / YAW_SAMPLES as f64;
@@ -369,6 +386,7 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
         let mut best: Option<Grasp> = None;
         // The chosen yaw's width excess, for near ties.
         let mut best_excess = f64::MAX;
+        let mut best_on_face = false;
         let widths: [f64; YAW_SAMPLES] = std::array::from_fn(|k| {
             let e = ext[oi * YAW_SAMPLES + k];
             e[1] - e[0]
@@ -440,11 +458,22 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
                 rejected,
             ) {
                 let key = tie_key(k, shape.width_excess);
+                // Where the image set the load's faces, a yaw off them is
+                // only a fallback for faces both blocked: under σ of 8 cm a
+                // sack's yaw 26° off its faces outscored them (hold seed 12,
+                // attempt 132).
+                let on_face = k % (YAW_SAMPLES / 2) == 0;
+                let off_face = |on: bool| image_set[oi] && !on;
                 let better = best.as_ref().is_none_or(|b| {
-                    yaw_wins((g.confidence, key), (b.confidence, best_excess), tie_share)
+                    match (off_face(on_face), off_face(best_on_face)) {
+                        (false, true) => true,
+                        (true, false) => false,
+                        _ => yaw_wins((g.confidence, key), (b.confidence, best_excess), tie_share),
+                    }
                 });
                 if better {
                     best_excess = key;
+                    best_on_face = on_face;
                     best = Some(g);
                 }
             }
@@ -458,6 +487,87 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
         out.extend(best);
     }
     out
+}
+
+/// Least agreement of a load's image edges on its face directions
+/// ([`FaceVotes::direction`]) for them to count. Sacks 20–40° off their
+/// faces by the hull measured 0.34–0.56 (hold seeds 12 and 14).
+const MIN_FACE_COHERENCE: f64 = 0.3;
+
+/// With measured heights, only a load lower than this many noise σ takes its
+/// faces from the image. A taller load outlines well in depth, and its image
+/// votes lean towards the tank top's plating around it: with every load
+/// taking them, crates, timber packs and coils 15–17° off their faces lost
+/// 9 attempts of hold rgbd (seeds 11–16); with this bound, 6 fixed and 1
+/// lost (2161 → 2166 of 2250); with 4σ, none fixed. A prediction's loads
+/// are outlined by the colour refinement, and every one may take them.
+const MAX_FACE_HEIGHT_SIGMAS: f64 = 6.0;
+
+/// The hull's narrowest direction stays the first yaw where the image's
+/// faces lie within this angle of it or its perpendicular (radians, 10°). On
+/// a long load the hull's direction is exact to the points' extents and the
+/// image's is off by a few degrees: 1.6° off a 10.8 m pipe bundle measured
+/// it 1.06 m wide, not 0.87, and its jaws stopped on the neighbours. Hold
+/// rgbd, seeds 11–16, every load taking the image's faces: 2147 of 2250
+/// without this rule, 2159 with it (14 pipe bundles lost, then 2).
+const FACE_AGREEMENT: f64 = 10.0 * std::f64::consts::PI / 180.0;
+
+/// Per object, the direction of its faces the colour image's edges agree on
+/// (radians modulo 90°), from the pixels of its top-layer points; None
+/// without an image, for a load the votes disagree on, and (see
+/// [`MAX_FACE_HEIGHT_SIGMAS`]) for a tall load with measured heights.
+fn image_faces(
+    ctx: &Context,
+    layer_points: &[(u32, u32)],
+    fits: &[Option<ObjectFit>],
+) -> Vec<Option<f64>> {
+    let objs = &ctx.seg.objects;
+    let Some(voter) = &ctx.edges else {
+        return vec![None; objs.len()];
+    };
+    let p = &ctx.params;
+    let votes_for = |o: usize| {
+        fits[o].is_some()
+            && (!p.measured_heights || objs[o].top_h as f64 <= MAX_FACE_HEIGHT_SIGMAS * p.sigma)
+    };
+    let w = ctx.camera.width.max(1);
+    let mut votes = vec![FaceVotes::default(); objs.len()];
+    for &(i, o) in layer_points {
+        let o = o as usize;
+        if let (true, Some(f)) = (votes_for(o), &fits[o]) {
+            let px = ctx.cloud.pixel[i as usize];
+            voter.vote(px % w, px / w, f.centroid[2], &mut votes[o]);
+        }
+    }
+    votes
+        .iter()
+        .map(|v| v.direction(MIN_FACE_COHERENCE))
+        .collect()
+}
+
+/// Whether the image's face direction `phi` sets a load's first yaw, given
+/// the hull's narrowest direction (see [`FACE_AGREEMENT`]).
+fn faces_override_hull(phi: f64, hull: Option<f64>) -> bool {
+    use std::f64::consts::FRAC_PI_2;
+    hull.is_none_or(|h| {
+        let d = (phi - h).rem_euclid(FRAC_PI_2);
+        d.min(FRAC_PI_2 - d) > FACE_AGREEMENT
+    })
+}
+
+/// Of the face directions `phi` and `phi` + 90°, the one nearer `reference`
+/// modulo 180°.
+fn nearer_face(phi: f64, reference: f64) -> f64 {
+    use std::f64::consts::{FRAC_PI_2, PI};
+    let off = |a: f64| {
+        let d = (a - reference).rem_euclid(PI);
+        d.min(PI - d)
+    };
+    if off(phi) <= off(phi + FRAC_PI_2) {
+        phi
+    } else {
+        phi + FRAC_PI_2
+    }
 }
 
 /// Confidences within this share of each other are a tie between two yaws
@@ -930,6 +1040,24 @@ fn evaluate(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_images_faces_override_the_hull_only_where_they_disagree() {
+        let deg = |d: f64| d.to_radians();
+        // Within 10° of the hull's direction or its perpendicular: the hull's
+        // stays (it is exact to the points on a long load).
+        assert!(!faces_override_hull(deg(13.0), Some(deg(11.0))));
+        assert!(!faces_override_hull(deg(2.0), Some(deg(95.0))));
+        assert!(!faces_override_hull(deg(88.0), Some(deg(-1.0))));
+        // Further off, the image's faces set the yaw; without a hull, always.
+        assert!(faces_override_hull(deg(31.8), Some(deg(56.4))));
+        assert!(faces_override_hull(deg(40.0), None));
+        // The first yaw is the face direction nearer the hull's, modulo 180°.
+        let near = |phi: f64, r: f64| nearer_face(deg(phi), deg(r)).to_degrees();
+        assert!((near(31.8, 56.4) - 31.8).abs() < 1e-9);
+        assert!((near(31.8, 100.0) - 121.8).abs() < 1e-9);
+        assert!((near(10.0, 175.0) - 10.0).abs() < 1e-9);
+    }
 
     #[test]
     fn a_near_tie_between_yaws_goes_to_the_narrower_closing() {

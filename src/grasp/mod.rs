@@ -17,7 +17,9 @@
 //!    clamshell grab takes all material for bulk and only digs; jaws and
 //!    tongs see no bulk and only pick.
 //! 4. [`candidates`]: per object, a plane and principal axes of its top-layer
-//!    points; jaws closing across the narrowest direction and five more yaws
+//!    points; jaws closing across the narrowest direction (or across the
+//!    faces the colour image's edges show, where the depth outlines a load
+//!    loosely: `edges`) and five more yaws
 //!    (an arc of a ring, a standing coil the sensor sees in part, is closed
 //!    across its whole circle: [`ring`]);
 //!    each checked by [`collision`] against the height map (with free-space
@@ -44,6 +46,7 @@ pub mod candidates;
 pub mod cloud;
 pub mod collision;
 pub mod dig;
+mod edges;
 pub mod fit;
 pub mod heightmap;
 pub mod ring;
@@ -315,6 +318,9 @@ pub struct PlanRequest<'a> {
     /// Height of one unit load (the stowage plan's), if known: a stack's
     /// tiers stand flush, and the depth shows one tall load.
     pub unit_height: Option<f64>,
+    /// The frame's colour image at the depth's resolution, when the request
+    /// sent one: its edges set a load's face directions ([`edges`]).
+    pub rgb: Option<&'a image::RgbImage>,
 }
 
 /// A unit-load pick or a bulk bite.
@@ -477,6 +483,8 @@ pub(crate) struct Context<'a> {
     pub depth: &'a DepthImage,
     /// Most grasps wanted (bounds the dig candidates).
     pub max_grasps: usize,
+    /// The colour image's edges, where the request sent one.
+    pub edges: Option<edges::EdgeVoter<'a>>,
 }
 
 /// Most cells in the height map; the cell grows when a view would exceed it.
@@ -788,6 +796,7 @@ pub fn plan(req: &PlanRequest) -> PlanOutput {
         camera: &cam,
         depth: req.depth,
         max_grasps: req.max_grasps,
+        edges: req.rgb.and_then(|img| edges::EdgeVoter::new(img, &cam)),
     };
     let mut rejected = RejectCounts::default();
     // A grab only digs (everything in view is material to it) and jaws only pick.

@@ -539,6 +539,7 @@ pub fn reconstruct_and_plan(
         sensor_valid: measured.as_deref(),
         prediction_only: source == DepthSource::Predicted,
         unit_height: d.unit_height,
+        rgb: d.rgb.as_ref(),
     });
     Ok(Planned {
         frame_id: d.frame_id,
