@@ -2,7 +2,8 @@
 //! candidates, collision checks, digs) on 320×240 simulated frames with
 //! sensor depth. The target is ≤ 5 ms per frame on one core; the planner is
 //! single-threaded, so criterion's figure is that. Also: the true depth with no
-//! sensor mask (what a predicted-depth request plans on) and 640×480 frames.
+//! sensor mask (what a predicted-depth request plans on), 640×480 frames, and a
+//! frame sent with its colour image (whose edges set low loads' faces).
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use quaygrasp::grasp::{plan, DepthImage, GripperSpec, PlanRequest, Workspace};
@@ -20,6 +21,8 @@ struct Input {
     workspace: Option<Workspace>,
     /// Tank top or table height.
     floor_z: f64,
+    /// The frame's colour image, sent with the request in the cases that say so.
+    rgb: image::RgbImage,
 }
 
 fn input(scenario: Scenario, seed: u64, index: u64, bulk: Option<bool>) -> Input {
@@ -41,14 +44,20 @@ fn input_sized(
         ..Default::default()
     };
     let f = sim::simulate(scenario, seed, index, size.0, size.1, &spec);
+    from_frame(&f, sensor)
+}
+
+/// A simulated frame's planner inputs, on its sensor or its true depth.
+fn from_frame(f: &sim::Frame, sensor: bool) -> Input {
     let s = &f.scene;
+    let (w, h) = (f.images.width, f.images.height);
     let data = if sensor {
         f.images.sensor_depth.clone().unwrap()
     } else {
         f.images.depth.clone()
     };
     Input {
-        depth: DepthImage::new(size.0, size.1, data),
+        depth: DepthImage::new(w, h, data),
         camera: s.camera,
         gripper: GripperSpec::from(&s.gripper),
         workspace: s.structure.as_ref().map(Workspace::from),
@@ -58,26 +67,39 @@ fn input_sized(
             .map(|h| h.floor_z)
             .or(s.table_z)
             .unwrap_or(0.0),
+        rgb: image::RgbImage::from_raw(w, h, f.images.rgb.clone()).unwrap(),
     }
 }
 
 fn bench_plan(c: &mut Criterion) {
+    let low_sack = quaygrasp::eval::attempt(Scenario::Hold, 14, 181, true);
     let cases = [
-        ("hold_unit", input(Scenario::Hold, 2024, 12, Some(false))),
-        ("hold_bulk", input(Scenario::Hold, 2024, 7, Some(true))),
-        ("bench", input(Scenario::Bench, 77, 3, None)),
+        ("hold_unit", input(Scenario::Hold, 2024, 12, Some(false)), false),
+        ("hold_bulk", input(Scenario::Hold, 2024, 7, Some(true)), false),
+        ("bench", input(Scenario::Bench, 77, 3, None), false),
         (
             "hold_unit_true_depth",
             input_sized(Scenario::Hold, 2024, 12, Some(false), (320, 240), false),
+            false,
         ),
         (
             "hold_unit_640x480",
             input_sized(Scenario::Hold, 2024, 12, Some(false), (640, 480), true),
+            false,
         ),
+        (
+            "hold_unit_with_rgb",
+            input(Scenario::Hold, 2024, 12, Some(false)),
+            true,
+        ),
+        // A lone sack under σ of 7 cm (an eval attempt): a low load whose
+        // faces the image's edges set.
+        ("hold_low_sack", from_frame(&low_sack, true), false),
+        ("hold_low_sack_with_rgb", from_frame(&low_sack, true), true),
     ];
     let mut g = c.benchmark_group("plan_320x240");
     g.sample_size(30);
-    for (name, inp) in &cases {
+    for (name, inp, send_rgb) in &cases {
         g.bench_function(*name, |b| {
             b.iter(|| {
                 plan(&PlanRequest {
@@ -90,7 +112,7 @@ fn bench_plan(c: &mut Criterion) {
                     sensor_valid: None,
                     prediction_only: false,
                     unit_height: None,
-                    rgb: None,
+                    rgb: send_rgb.then_some(&inp.rgb),
                 })
             })
         });

@@ -490,16 +490,20 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
 }
 
 /// Least agreement of a load's image edges on its face directions
-/// ([`FaceVotes::direction`]) for them to count. Sacks 20–40° off their
-/// faces by the hull measured 0.34–0.56 (hold seeds 12 and 14).
-const MIN_FACE_COHERENCE: f64 = 0.3;
+/// ([`FaceVotes::direction`]) for them to count. Sacks the hull put 20–40°
+/// off their faces measured 0.40–0.56 (hold seeds 12 and 14); one at 0.34
+/// read its faces 15° wrong. Seeds 11–16 (of 2250 hold, 810 bench) at 0.2,
+/// 0.3, 0.4 and 0.5: hold rgbd 2165, 2166, 2167, 2162; hold rgb 685, 687,
+/// 688, 686; at 0.3 and 0.4 bench rgb 488 and 487, bench rgbd 709 and 710.
+const MIN_FACE_COHERENCE: f64 = 0.4;
 
 /// With measured heights, only a load lower than this many noise σ takes its
 /// faces from the image. A taller load outlines well in depth, and its image
 /// votes lean towards the tank top's plating around it: with every load
 /// taking them, crates, timber packs and coils 15–17° off their faces lost
 /// 9 attempts of hold rgbd (seeds 11–16); with this bound, 6 fixed and 1
-/// lost (2161 → 2166 of 2250); with 4σ, none fixed. A prediction's loads
+/// lost (2161 → 2166 of 2250, coherence 0.3); with 4σ, none fixed; with 8σ,
+/// the same as 6σ. A prediction's loads
 /// are outlined by the colour refinement, and every one may take them.
 const MAX_FACE_HEIGHT_SIGMAS: f64 = 6.0;
 
