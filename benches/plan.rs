@@ -74,8 +74,16 @@ fn from_frame(f: &sim::Frame, sensor: bool) -> Input {
 fn bench_plan(c: &mut Criterion) {
     let low_sack = quaygrasp::eval::attempt(Scenario::Hold, 14, 181, true);
     let cases = [
-        ("hold_unit", input(Scenario::Hold, 2024, 12, Some(false)), false),
-        ("hold_bulk", input(Scenario::Hold, 2024, 7, Some(true)), false),
+        (
+            "hold_unit",
+            input(Scenario::Hold, 2024, 12, Some(false)),
+            false,
+        ),
+        (
+            "hold_bulk",
+            input(Scenario::Hold, 2024, 7, Some(true)),
+            false,
+        ),
         ("bench", input(Scenario::Bench, 77, 3, None), false),
         (
             "hold_unit_true_depth",
