@@ -1154,7 +1154,7 @@ fn assert_eval_attempt_passes(
     use quaygrasp::eval::{attempt, judge};
     let frame = attempt(Scenario::Hold, seed, k, true);
     expect(&frame.scene.objects[0]);
-    let top = eval_top_grasp(&frame, None, false)
+    let top = eval_top_grasp(&frame, None)
         .unwrap_or_else(|| panic!("seed {seed}, attempt {k}: no grasp"));
     let verdict = judge::judge(&frame.scene, &top);
     assert!(
@@ -1166,21 +1166,15 @@ fn assert_eval_attempt_passes(
 }
 
 /// The top grasp the service plans for an eval frame from its sensor depth
-/// (speckle fill included), the request carrying `unit_height_m` if given,
-/// and the colour image too `with_rgb` (no depth model: the sensor's depth
-/// alone is planned on, the image's edges outlining the loads).
+/// (speckle fill included), the request carrying `unit_height_m` if given.
 fn eval_top_grasp(
     frame: &sim::Frame,
     unit_height_m: Option<f64>,
-    with_rgb: bool,
 ) -> Option<quaygrasp::grasp::Grasp> {
     use quaygrasp::eval::{request, Mode};
     use quaygrasp::service::{reconstruct_and_plan, request::validate};
     let mut raw = request(frame, Mode::Depth);
     raw.unit_height_m = unit_height_m;
-    if with_rgb {
-        raw.rgb = request(frame, Mode::Rgbd).rgb;
-    }
     let decoded = validate(raw, &Default::default(), 5).unwrap();
     let planned = reconstruct_and_plan(decoded, None).unwrap();
     planned.grasps.into_iter().next()
@@ -1210,7 +1204,7 @@ fn a_stack_of_sacks_is_gripped_within_its_top_sack_given_the_unit_height() {
         );
         let unit = stowage_unit_height(&frame.scene).unwrap();
         let top_z = top_sack.pose.translation[2] + unit / 2.0;
-        let plan = |hint: Option<f64>| eval_top_grasp(&frame, hint, false).expect("a grasp");
+        let plan = |hint: Option<f64>| eval_top_grasp(&frame, hint).expect("a grasp");
         // The fingertips: the grasp centre is midway down the grip.
         let tip = |g: &quaygrasp::grasp::Grasp| g.position[2] - g.features.grip_depth / 2.0;
         let without = plan(None);
@@ -1232,40 +1226,6 @@ fn a_stack_of_sacks_is_gripped_within_its_top_sack_given_the_unit_height() {
             verdict.success(),
             "seed {seed}, attempt {k}: {:?}",
             verdict.failed
-        );
-    }
-}
-
-/// Low sacks under sensor noise of several σ of their height, from the eval
-/// (hold seeds 13 and 14): the depth's outline is loose, its convex hull lies
-/// 20–40° off the sack's faces, and the jaws close across a corner (the
-/// judge's `axis`). The colour image outlines the sack to a pixel, and with
-/// it the jaws close across a face and the judge passes the grasp.
-#[test]
-fn a_low_sack_is_closed_across_its_faces_where_the_request_sends_the_image() {
-    use quaygrasp::eval::judge::Rule;
-    use quaygrasp::eval::{attempt, judge};
-    for (seed, k) in [(13, 232), (14, 181)] {
-        let frame = attempt(Scenario::Hold, seed, k, true);
-        let judged = |with_rgb| {
-            let g = eval_top_grasp(&frame, None, with_rgb).expect("a grasp");
-            let v = judge::judge(&frame.scene, &g);
-            let class = v.target.map(|id| {
-                let o = frame.scene.objects.iter().find(|o| o.id == id).unwrap();
-                o.class.clone()
-            });
-            (v.failed, class)
-        };
-        let (without, class) = judged(false);
-        assert_eq!(class.as_deref(), Some("sack"), "seed {seed}, attempt {k}");
-        assert!(
-            without.contains(&Rule::Axis),
-            "seed {seed}, attempt {k}: without the image {without:?}"
-        );
-        let (with, _) = judged(true);
-        assert!(
-            with.is_empty(),
-            "seed {seed}, attempt {k}: with the image {with:?}"
         );
     }
 }

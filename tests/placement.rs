@@ -130,3 +130,45 @@ async fn rgb_only_through_the_service() {
     let rate = placement_rate(true, false, "rgb").await;
     assert!(rate >= 0.80, "{rate:.3}");
 }
+
+/// Low sacks under sensor noise of several σ of their height, from the eval
+/// (hold seeds 13 and 14, the eval's own requests). With sensor depth alone
+/// the layer outlines the sack loosely, its convex hull lies 20–40° off the
+/// faces, and the jaws close across a corner (the judge's `axis`). With the
+/// colour image too (fused), its edges give the faces (src/grasp/edges.rs),
+/// the jaws close across one, and the judge passes the grasp.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_low_sack_is_closed_across_its_faces_when_the_request_sends_the_image() {
+    use quaygrasp::eval::judge::{self, Rule};
+    use quaygrasp::eval::{attempt, request, Mode};
+    let engine = common::model_engine();
+    for (seed, k) in [(13, 232), (14, 181)] {
+        let frame = attempt(Scenario::Hold, seed, k, true);
+        for mode in [Mode::Depth, Mode::Rgbd] {
+            let deadline = tokio::time::Instant::now() + Duration::from_secs(60);
+            let plan = engine.plan(request(&frame, mode), deadline).await.unwrap();
+            let top = plan.grasps.first().expect("a grasp");
+            let verdict = judge::judge(&frame.scene, top);
+            let target = verdict
+                .target
+                .and_then(|id| frame.scene.objects.iter().find(|o| o.id == id));
+            assert_eq!(
+                target.map(|o| o.class.as_str()),
+                Some("sack"),
+                "seed {seed}, attempt {k}, {mode:?}"
+            );
+            match mode {
+                Mode::Depth => assert_eq!(
+                    verdict.failed,
+                    vec![Rule::Axis],
+                    "seed {seed}, attempt {k}: without the image"
+                ),
+                _ => assert!(
+                    verdict.success(),
+                    "seed {seed}, attempt {k}: with the image {:?}",
+                    verdict.failed
+                ),
+            }
+        }
+    }
+}
