@@ -19,6 +19,7 @@ pub const READY: &str = "quaygrasp_ready";
 pub const PRIOR_CACHE: &str = "quaygrasp_prior_cache_total";
 pub const MODEL_RELOADS: &str = "quaygrasp_model_reloads_total";
 pub const FUSIONS: &str = "quaygrasp_fusions_total";
+pub const PLANS: &str = "quaygrasp_plans_total";
 
 static PROMETHEUS: OnceLock<PrometheusHandle> = OnceLock::new();
 
@@ -93,6 +94,13 @@ fn describe() {
         "Model reloads (SIGHUP), by result (ok: swapped in; error: the running model kept)."
     );
     metrics::describe_counter!(
+        PLANS,
+        "Plans made, by outcome (grasps; last_resort: only the relaxed second pass found \
+         any, at lower confidence; no_grasp: nothing to grasp). A rising no_grasp or \
+         last_resort share means the cargo or the view has drifted from what the planner \
+         handles."
+    );
+    metrics::describe_counter!(
         FUSIONS,
         "RGB + sensor frames, by result (filled: the prediction filled the sensor's holes; \
          sensor_only: it disagreed with the sensor, the holes stayed unknown). A rising \
@@ -139,6 +147,16 @@ pub fn grasps(confidences: impl Iterator<Item = f64>) {
         n += 1;
     }
     metrics::counter!(GRASPS_RETURNED).increment(n);
+}
+
+/// Counts a plan by its outcome (see [`PLANS`]).
+pub fn plan_outcome(grasps: usize, last_resort: bool) {
+    let outcome = match (grasps, last_resort) {
+        (0, _) => "no_grasp",
+        (_, true) => "last_resort",
+        _ => "grasps",
+    };
+    metrics::counter!(PLANS, "outcome" => outcome).increment(1);
 }
 
 pub fn model_reload(ok: bool) {

@@ -1180,6 +1180,33 @@ fn eval_top_grasp(
     planned.grasps.into_iter().next()
 }
 
+/// Loads side by side that the planner's first pass leaves without a grasp
+/// (hold seed 11, attempt 22: bales under σ 9 cm, their faces 9° off the
+/// nearest yaw sample; seed 14, attempt 213: drums side by side): every yaw
+/// that fits reads as a corner. The last-resort pass keeps those yaws, the
+/// plan says so, and the eval's judge passes the pick.
+#[test]
+fn a_frame_the_first_pass_leaves_empty_gets_a_last_resort_pick() {
+    use quaygrasp::eval::{attempt, judge, request, Mode};
+    use quaygrasp::service::{reconstruct_and_plan, request::validate};
+    for (seed, k) in [(11, 22), (14, 213)] {
+        let frame = attempt(Scenario::Hold, seed, k, true);
+        let decoded = validate(request(&frame, Mode::Depth), &Default::default(), 5).unwrap();
+        let planned = reconstruct_and_plan(decoded, None).unwrap();
+        assert!(
+            planned.diagnostics.last_resort,
+            "seed {seed}, attempt {k}: the first pass found a grasp"
+        );
+        let top = planned.grasps.first().expect("a last-resort grasp");
+        let verdict = judge::judge(&frame.scene, top);
+        assert!(
+            verdict.success(),
+            "seed {seed}, attempt {k}: {:?}",
+            verdict.failed
+        );
+    }
+}
+
 /// Stacks of sacks from the eval (hold seeds 11–15, sensor depth): the tiers
 /// stand flush and the depth shows one tall load, so without the stowage
 /// plan's unit height the jaws grip 60 % of the whole stack and their tips

@@ -168,6 +168,7 @@ async fn real_model_over_grpc_and_http() {
         "quaygrasp_stage_duration_seconds_bucket",
         "quaygrasp_queue_depth",
         "quaygrasp_fusions_total",
+        "quaygrasp_plans_total{outcome=",
     ] {
         assert!(text.contains(name), "metrics lack {name}");
     }

@@ -418,7 +418,8 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
                         face_skew: ((w - nb) / w.max(1e-9)).max(0.0),
                         width_excess: ((w - w_min) / w_min.max(1e-9)).max(0.0),
                     };
-                    if shape.face_skew > MAX_FACE_SKEW {
+                    // The last-resort pass keeps them; the skew lowers their confidence.
+                    if shape.face_skew > MAX_FACE_SKEW && !ctx.params.last_resort {
                         rejected.corner += 1;
                         continue;
                     }

@@ -413,8 +413,12 @@ pub struct PlanDiagnostics {
     pub bulk_segments: usize,
     /// Segments classed as structure (sloping tank sides).
     pub structure_segments: usize,
-    /// Rejected candidates by reason.
+    /// Rejected candidates by reason (the first pass).
     pub rejected: RejectCounts,
+    /// The first pass found nothing and the picks were tried again with
+    /// relaxed rules ([`PlanOutput::grasps`] may still be empty).
+    #[serde(default)]
+    pub last_resort: bool,
 }
 
 /// The plan: ranked grasps and what was found.
@@ -451,6 +455,10 @@ pub(crate) struct Params {
     /// Height of one unit load, if the request names it: no grip goes
     /// deeper than that unit calls for.
     pub unit_height: Option<f64>,
+    /// The second pass over a frame whose first gave no grasp at all: jaws
+    /// may close where the widths over yaw say corner (under noise a face
+    /// 9° off the nearest yaw sample, or a drum, can read so).
+    pub last_resort: bool,
 }
 
 /// Shared inputs of the candidate generators.
@@ -765,6 +773,7 @@ pub fn plan(req: &PlanRequest) -> PlanOutput {
         point_tol: 2.0 * sigma + 1e-4,
         measured_heights: !req.prediction_only,
         unit_height: req.unit_height.filter(|h| h.is_finite() && *h > 0.0),
+        last_resort: false,
     };
     let d = &mut out.diagnostics;
     d.cell_size = cell;
@@ -805,12 +814,16 @@ pub fn plan(req: &PlanRequest) -> PlanOutput {
     } else {
         candidates::picks(&ctx, &mut rejected)
     };
-    // Before the digs join: `grasps` holds picks only here.
-    if req.prediction_only && ws.is_some() {
-        for pick in &mut grasps {
-            lift_along_ray(pick, &cam, &floor.plane, PREDICTED_HEIGHT_LIFT);
+    // A prediction's picks in a hold stand too low: lifted along their rays.
+    let lift_predicted = |picks: &mut [Grasp]| {
+        if req.prediction_only && ws.is_some() {
+            for pick in picks {
+                lift_along_ray(pick, &cam, &floor.plane, PREDICTED_HEIGHT_LIFT);
+            }
         }
-    }
+    };
+    // Before the digs join: `grasps` holds picks only here.
+    lift_predicted(&mut grasps);
     // A grab bite is only planned into a known hold: without the hatch opening
     // it cannot be checked for the coaming, and a bench or deck has no bulk.
     if ws.is_some() && tool_digs != Some(false) {
@@ -823,6 +836,22 @@ pub fn plan(req: &PlanRequest) -> PlanOutput {
             &mut rejected,
         );
         grasps.extend(bites);
+    }
+    // A frame with no grasp at all leaves the crane waiting. The picks go
+    // once more with the corner rule relaxed (`Params::last_resort`); what
+    // comes back keeps the lower confidence its skew gives it, and the
+    // client's threshold decides. Only frames that had nothing change.
+    if grasps.is_empty() && tool_digs != Some(true) {
+        let ctx = Context {
+            params: Params {
+                last_resort: true,
+                ..ctx.params
+            },
+            ..ctx
+        };
+        grasps = candidates::picks(&ctx, &mut RejectCounts::default());
+        lift_predicted(&mut grasps);
+        out.diagnostics.last_resort = true;
     }
     out.diagnostics.rejected = rejected;
     grasps.sort_by(|a, b| {

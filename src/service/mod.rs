@@ -439,6 +439,8 @@ pub struct Planned {
     pub plan_ms: f64,
     /// The depth the plan was made from, at the frame's resolution.
     pub depth: DepthImage,
+    /// What the planner saw and rejected, for logs and tests.
+    pub diagnostics: grasp::PlanDiagnostics,
 }
 
 /// Preprocesses one RGB frame for the model: the structure prior of a known hold
@@ -541,6 +543,14 @@ pub fn reconstruct_and_plan(
         unit_height: d.unit_height,
         rgb: d.rgb.as_ref(),
     });
+    telemetry::plan_outcome(out.grasps.len(), out.diagnostics.last_resort);
+    // Why a frame got few or no grasps: the candidates rejected, by reason.
+    tracing::debug!(
+        frame_id = %d.frame_id,
+        grasps = out.grasps.len(),
+        diagnostics = ?out.diagnostics,
+        "planned"
+    );
     Ok(Planned {
         frame_id: d.frame_id,
         grasps: out.grasps,
@@ -549,5 +559,6 @@ pub fn reconstruct_and_plan(
         reconstruct_ms,
         plan_ms: ms(t1.elapsed()),
         depth,
+        diagnostics: out.diagnostics,
     })
 }
