@@ -531,15 +531,17 @@ fn image_faces(
         return vec![None; objs.len()];
     };
     let p = &ctx.params;
-    let votes_for = |o: usize| {
-        fits[o].is_some()
-            && (!p.measured_heights || objs[o].top_h as f64 <= MAX_FACE_HEIGHT_SIGMAS * p.sigma)
+    // The fit of a load whose pixels vote.
+    let voting_fit = |o: usize| {
+        fits[o].as_ref().filter(|_| {
+            !p.measured_heights || objs[o].top_h as f64 <= MAX_FACE_HEIGHT_SIGMAS * p.sigma
+        })
     };
     let w = ctx.camera.width.max(1);
     let mut votes = vec![FaceVotes::default(); objs.len()];
     for &(i, o) in layer_points {
         let o = o as usize;
-        if let (true, Some(f)) = (votes_for(o), &fits[o]) {
+        if let Some(f) = voting_fit(o) {
             let px = ctx.cloud.pixel[i as usize];
             voter.vote(px % w, px / w, f.centroid[2], &mut votes[o]);
         }

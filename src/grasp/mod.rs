@@ -809,10 +809,11 @@ pub fn plan(req: &PlanRequest) -> PlanOutput {
     };
     let mut rejected = RejectCounts::default();
     // A grab only digs (everything in view is material to it) and jaws only pick.
-    let mut grasps = if tool_digs == Some(true) {
-        Vec::new()
-    } else {
+    let tool_picks = tool_digs != Some(true);
+    let mut grasps = if tool_picks {
         candidates::picks(&ctx, &mut rejected)
+    } else {
+        Vec::new()
     };
     // A prediction's picks in a hold stand too low: lifted along their rays.
     let lift_predicted = |picks: &mut [Grasp]| {
@@ -841,7 +842,7 @@ pub fn plan(req: &PlanRequest) -> PlanOutput {
     // once more with the corner rule relaxed (`Params::last_resort`); what
     // comes back keeps the lower confidence its skew gives it, and the
     // client's threshold decides. Only frames that had nothing change.
-    if grasps.is_empty() && tool_digs != Some(true) {
+    if grasps.is_empty() && tool_picks {
         let ctx = Context {
             params: Params {
                 last_resort: true,
