@@ -105,6 +105,7 @@ fn bench_plan(c: &mut Criterion) {
         ("hold_low_sack", from_frame(&low_sack, true), false),
         ("hold_low_sack_with_rgb", from_frame(&low_sack, true), true),
     ];
+    let unit_loads = quaygrasp::grasp::units::default_unit_loads();
     let mut g = c.benchmark_group("plan_320x240");
     g.sample_size(30);
     for (name, inp, send_rgb) in &cases {
@@ -121,6 +122,7 @@ fn bench_plan(c: &mut Criterion) {
                     prediction_only: false,
                     unit_height: None,
                     rgb: send_rgb.then_some(&inp.rgb),
+                    unit_loads: &unit_loads,
                 })
             })
         });

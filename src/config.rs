@@ -2,6 +2,8 @@
 //! (clap reads both), then an optional TOML file, then defaults.
 
 use serde::{Deserialize, Serialize};
+
+use crate::grasp::units::UnitLoad;
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::time::Duration;
@@ -63,6 +65,11 @@ pub struct ServeArgs {
     /// Log JSON lines instead of text.
     #[arg(long, env = "QUAYGRASP_LOG_JSON")]
     pub log_json: Option<bool>,
+    /// Unit loads the planner knows by their footprint (TOML only:
+    /// `[[unit_loads]]` tables; an empty list `unit_loads = []` turns the
+    /// catalogue off). Unset: the 50 kg sack ([`crate::grasp::units`]).
+    #[arg(skip)]
+    pub unit_loads: Option<Vec<UnitLoad>>,
 }
 
 /// Where the service looks for its confidence calibration by default.
@@ -91,6 +98,7 @@ pub struct ServeConfig {
     pub max_message_mib: usize,
     pub max_megapixels: f64,
     pub log_json: bool,
+    pub unit_loads: Vec<UnitLoad>,
 }
 
 impl Default for ServeConfig {
@@ -119,6 +127,7 @@ impl Default for ServeConfig {
             max_message_mib: 32,
             max_megapixels: 12.6,
             log_json: false,
+            unit_loads: crate::grasp::units::default_unit_loads().to_vec(),
         }
     }
 }
@@ -197,7 +206,11 @@ impl ServeConfig {
                 .or(file.max_megapixels)
                 .unwrap_or(d.max_megapixels),
             log_json: args.log_json.or(file.log_json).unwrap_or(d.log_json),
+            unit_loads: file.unit_loads.unwrap_or(d.unit_loads),
         };
+        for u in &c.unit_loads {
+            u.check().map_err(|e| anyhow::anyhow!(e))?;
+        }
         anyhow::ensure!(c.max_batch_size >= 1, "max_batch_size must be at least 1");
         anyhow::ensure!(c.max_queue_size >= 1, "max_queue_size must be at least 1");
         anyhow::ensure!(c.instances >= 1, "instances must be at least 1");
@@ -245,6 +258,41 @@ mod tests {
         })
         .unwrap_err();
         assert!(err.to_string().contains("max_bach_size"), "{err}");
+    }
+
+    /// A terminal lists its own unit loads; an empty list turns the
+    /// catalogue off, and a malformed entry fails start-up naming itself.
+    #[test]
+    fn the_unit_load_catalogue_comes_from_the_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("q.toml");
+        let resolve = |text: &str| {
+            std::fs::write(&path, text).unwrap();
+            ServeConfig::resolve(&ServeArgs {
+                config: Some(path.clone()),
+                ..Default::default()
+            })
+        };
+        let c = resolve("").unwrap();
+        assert_eq!(
+            c.unit_loads,
+            crate::grasp::units::default_unit_loads().to_vec()
+        );
+        let c = resolve(
+            "[[unit_loads]]\nname = \"rice_sack\"\nshort_side_m = [0.45, 0.5]\n\
+             long_side_m = [0.75, 0.8]\nunit_height_m = [0.12, 0.18]\n",
+        )
+        .unwrap();
+        assert_eq!(c.unit_loads.len(), 1);
+        assert_eq!(c.unit_loads[0].name, "rice_sack");
+        assert_eq!(c.unit_loads[0].unit_height_m, [0.12, 0.18]);
+        assert!(resolve("unit_loads = []\n").unwrap().unit_loads.is_empty());
+        let err = resolve(
+            "[[unit_loads]]\nname = \"bad\"\nshort_side_m = [0.5, 0.4]\n\
+             long_side_m = [0.75, 0.8]\nunit_height_m = [0.12, 0.18]\n",
+        )
+        .unwrap_err();
+        assert!(err.to_string().contains("short_side_m"), "{err}");
     }
 
     /// The Kubernetes ConfigMap's file resolves: a misspelt key would fail the

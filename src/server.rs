@@ -72,6 +72,7 @@ pub async fn start(
                 max_side: 8192,
             },
             calibration: load_calibration(&config.calibration)?.map(Arc::new),
+            unit_loads: config.unit_loads.clone().into(),
         },
         batcher,
         model,

@@ -24,6 +24,7 @@ use quaygrasp::eval::has_reachable_load;
 use quaygrasp::grasp::collision::{sweep, CellPoints, JawBox};
 use quaygrasp::grasp::fit::{fit_plane, pca_xy, rotate, tool_quaternion, Moments};
 use quaygrasp::grasp::heightmap::{HeightMap, Rect};
+use quaygrasp::grasp::units::default_unit_loads;
 use quaygrasp::grasp::{
     plan, DepthImage, GraspKind, GripperKind, GripperSpec, PlanOutput, PlanRequest, Workspace,
 };
@@ -144,6 +145,7 @@ fn plan_measured(
         prediction_only: false,
         unit_height: None,
         rgb: None,
+        unit_loads: &default_unit_loads(),
     })
 }
 
@@ -177,6 +179,7 @@ fn plan_depth(
         prediction_only,
         unit_height: None,
         rgb: None,
+        unit_loads: &default_unit_loads(),
     })
 }
 
@@ -1154,7 +1157,7 @@ fn assert_eval_attempt_passes(
     use quaygrasp::eval::{attempt, judge};
     let frame = attempt(Scenario::Hold, seed, k, true);
     expect(&frame.scene.objects[0]);
-    let top = eval_top_grasp(&frame, None)
+    let top = eval_top_grasp(&frame, None, true)
         .unwrap_or_else(|| panic!("seed {seed}, attempt {k}: no grasp"));
     let verdict = judge::judge(&frame.scene, &top);
     assert!(
@@ -1166,16 +1169,25 @@ fn assert_eval_attempt_passes(
 }
 
 /// The top grasp the service plans for an eval frame from its sensor depth
-/// (speckle fill included), the request carrying `unit_height_m` if given.
+/// (speckle fill included), the request carrying `unit_height_m` if given,
+/// with the default unit-load catalogue or (`catalogue` false) none.
 fn eval_top_grasp(
     frame: &sim::Frame,
     unit_height_m: Option<f64>,
+    catalogue: bool,
 ) -> Option<quaygrasp::grasp::Grasp> {
     use quaygrasp::eval::{request, Mode};
-    use quaygrasp::service::{reconstruct_and_plan, request::validate};
+    use quaygrasp::service::{reconstruct_and_plan, request::validate, Decoded};
     let mut raw = request(frame, Mode::Depth);
     raw.unit_height_m = unit_height_m;
     let decoded = validate(raw, &Default::default(), 5).unwrap();
+    let decoded = match catalogue {
+        true => decoded,
+        false => Decoded {
+            unit_loads: std::sync::Arc::from(Vec::new()),
+            ..decoded
+        },
+    };
     let planned = reconstruct_and_plan(decoded, None).unwrap();
     planned.grasps.into_iter().next()
 }
@@ -1208,13 +1220,15 @@ fn a_frame_the_first_pass_leaves_empty_gets_a_last_resort_pick() {
 }
 
 /// Stacks of sacks from the eval (hold seeds 11–15, sensor depth): the tiers
-/// stand flush and the depth shows one tall load, so without the stowage
-/// plan's unit height the jaws grip 60 % of the whole stack and their tips
-/// reach into the sack below, which stands a centimetre or two out of line
-/// (`collision`). With `unit_height_m` the tips stay inside the top sack and
-/// the top grasp passes the eval's judge.
+/// stand flush and the depth shows one tall load, so with neither the
+/// stowage plan's unit height nor a unit-load catalogue the jaws grip 60 %
+/// of the whole stack and their tips reach into the sack below, which
+/// stands a centimetre or two out of line (`collision`). With
+/// `unit_height_m`, or with the default catalogue (the sacks' footprint and
+/// the tier counts their height allows), the tips stay inside the top sack
+/// and the top grasp passes the eval's judge.
 #[test]
-fn a_stack_of_sacks_is_gripped_within_its_top_sack_given_the_unit_height() {
+fn a_stack_of_sacks_is_gripped_within_its_top_sack_given_its_unit_height_or_footprint() {
     use quaygrasp::eval::{attempt, judge, stowage_unit_height};
     for (seed, k) in [(11, 358), (12, 58), (13, 333), (15, 208)] {
         let frame = attempt(Scenario::Hold, seed, k, true);
@@ -1231,29 +1245,35 @@ fn a_stack_of_sacks_is_gripped_within_its_top_sack_given_the_unit_height() {
         );
         let unit = stowage_unit_height(&frame.scene).unwrap();
         let top_z = top_sack.pose.translation[2] + unit / 2.0;
-        let plan = |hint: Option<f64>| eval_top_grasp(&frame, hint).expect("a grasp");
+        let plan = |hint: Option<f64>, catalogue: bool| {
+            eval_top_grasp(&frame, hint, catalogue).expect("a grasp")
+        };
         // The fingertips: the grasp centre is midway down the grip.
         let tip = |g: &quaygrasp::grasp::Grasp| g.position[2] - g.features.grip_depth / 2.0;
-        let without = plan(None);
+        let without = plan(None, false);
         assert!(
             tip(&without) < top_z - unit,
-            "seed {seed}, attempt {k}: without the hint the tips stop at {:.3}, above the sack below ({:.3})",
+            "seed {seed}, attempt {k}: with neither the hint nor the catalogue the tips stop at {:.3}, above the sack below ({:.3})",
             tip(&without),
             top_z - unit
         );
-        let with = plan(Some(unit));
-        assert!(
-            tip(&with) > top_z - unit,
-            "seed {seed}, attempt {k}: tips at {:.3}, below the top sack's bottom {:.3}",
-            tip(&with),
-            top_z - unit
-        );
-        let verdict = judge::judge(&frame.scene, &with);
-        assert!(
-            verdict.success(),
-            "seed {seed}, attempt {k}: {:?}",
-            verdict.failed
-        );
+        for (what, g) in [
+            ("the hint", plan(Some(unit), false)),
+            ("the catalogue", plan(None, true)),
+        ] {
+            assert!(
+                tip(&g) > top_z - unit,
+                "seed {seed}, attempt {k}, with {what}: tips at {:.3}, below the top sack's bottom {:.3}",
+                tip(&g),
+                top_z - unit
+            );
+            let verdict = judge::judge(&frame.scene, &g);
+            assert!(
+                verdict.success(),
+                "seed {seed}, attempt {k}, with {what}: {:?}",
+                verdict.failed
+            );
+        }
     }
 }
 
@@ -1628,6 +1648,7 @@ fn all_invalid_depth_gives_an_empty_plan() {
         prediction_only: false,
         unit_height: None,
         rgb: None,
+        unit_loads: &default_unit_loads(),
     });
     assert!(zero.grasps.is_empty());
 }
@@ -1777,6 +1798,7 @@ fn plan_frame_as(frame: &sim::Frame, sensor: bool, prediction_only: bool) -> Pla
         prediction_only,
         unit_height: None,
         rgb: None,
+        unit_loads: &default_unit_loads(),
     })
 }
 

@@ -38,6 +38,7 @@ use super::heightmap::{Rect, UNKNOWN};
 use super::ring::ring_extents;
 use super::score::{pick_confidence, GraspFeatures};
 use super::segment::NONE;
+use super::units::UnitLoad;
 use super::{coverage, pixel_area, top_down_grasp, Context, Grasp, GraspKind, RejectCounts};
 
 /// Yaw samples per object, spread over 180° (a two-jaw grasp is symmetric).
@@ -392,6 +393,8 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
             e[1] - e[0]
         });
         let w_min = widths.iter().copied().fold(f64::INFINITY, f64::min);
+        let round = rings.ring[oi].is_some() || crowns[oi].is_some();
+        let catalogued = catalogue_match(ctx, f, &widths, &ext[oi * YAW_SAMPLES..], round);
         for k in 0..YAW_SAMPLES {
             let e = ext[oi * YAW_SAMPLES + k];
             if e[0] > e[1] {
@@ -456,6 +459,7 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
                 centre,
                 shape,
                 peer_ratios[oi],
+                catalogued,
                 rejected,
             ) {
                 let key = tie_key(k, shape.width_excess);
@@ -488,6 +492,41 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
         out.extend(best);
     }
     out
+}
+
+/// Most share of a load's rim on the image border for its footprint to be
+/// taken whole: a load running out of view measures short.
+const CATALOGUE_MAX_EDGE_RIM: f64 = 0.05;
+
+/// The catalogued unit load ([`super::units`]) whose footprint a load's top
+/// layer outlines: with measured heights (a prediction's loads stand half
+/// their height), where the request names no unit height, for a load seen
+/// whole and not round. The footprint is the narrowest yaw's extents in
+/// `ext` (the object's yaws, first [`YAW_SAMPLES`]), square-on to its faces.
+fn catalogue_match<'a>(
+    ctx: &Context<'a>,
+    f: &ObjectFit,
+    widths: &[f64; YAW_SAMPLES],
+    ext: &[[f64; 4]],
+    round: bool,
+) -> Option<&'a UnitLoad> {
+    let p = &ctx.params;
+    if !p.measured_heights
+        || p.unit_height.is_some()
+        || round
+        || f.edge_rim > CATALOGUE_MAX_EDGE_RIM
+    {
+        return None;
+    }
+    let k = (0..YAW_SAMPLES).min_by(|&a, &b| widths[a].total_cmp(&widths[b]))?;
+    let e = ext[k];
+    if e[0] > e[1] || e[2] > e[3] {
+        return None;
+    }
+    // Extreme points are pixel centres, half a pixel inside each edge.
+    let px = f.pixel_area.sqrt();
+    let (a, b) = (e[1] - e[0] + px, e[3] - e[2] + px);
+    ctx.unit_loads.iter().find(|u| u.fits(a.min(b), a.max(b)))
 }
 
 /// Least agreement of a load's image edges on its face directions
@@ -814,6 +853,7 @@ fn evaluate(
     mid: [f64; 2],
     shape: Shape,
     peer_area_ratio: f64,
+    catalogued: Option<&UnitLoad>,
     rejected: &mut RejectCounts,
 ) -> Option<Grasp> {
     let g = ctx.gripper;
@@ -877,9 +917,19 @@ fn evaluate(
     // on measured heights: a prediction's tops stand too low for a grip
     // bounded by one unit to reach the load (hold rgb, seeds 11–16: 681 →
     // 635 of 2250 with the bound).
-    let stack_unit = p
-        .unit_height
-        .filter(|&u| p.measured_heights && z_top - floor_here > UNIT_STACK_RATIO * u);
+    // Without it, a load of a catalogued unit's footprint whose height
+    // allows two or more tiers is a stack of that unit: the tips go down
+    // midway between the grip the tallest unit allowed asks for and the
+    // shortest one's bottom. Hold rgbd seeds 11–16: 19 stacked sacks fixed,
+    // none lost (2169 → 2188 of 2250); depth 16 and none (2165 → 2181).
+    let stack_unit = match p.unit_height {
+        Some(u) => {
+            Some(u).filter(|&u| p.measured_heights && z_top - floor_here > UNIT_STACK_RATIO * u)
+        }
+        None => catalogued
+            .and_then(|c| c.tiers(z_top - floor_here))
+            .map(|t| (GRIP_HEIGHT_SHARE * t.tallest + t.shortest) / (2.0 * UNIT_GRIP_SHARE)),
+    };
     // The deepest grip this load calls for.
     let wanted = match stack_unit {
         Some(u) => fd.min(

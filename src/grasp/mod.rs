@@ -22,6 +22,9 @@
 //!    loosely: `edges`) and five more yaws
 //!    (an arc of a ring, a standing coil the sensor sees in part, is closed
 //!    across its whole circle: [`ring`]);
+//!    with measured depth the jaws grip no deeper than a load's height calls
+//!    for, or within the top unit of a stack, from the request's unit height
+//!    or a catalogued unit's footprint ([`units`]);
 //!    each checked by [`collision`] against the height map (with free-space
 //!    evidence for unseen cells; background cells count at the floor plane's
 //!    height, not their noisy maximum) and the hatch, scored by [`score`].
@@ -54,6 +57,7 @@ pub mod score;
 pub mod seam;
 pub mod segment;
 pub mod structure;
+pub mod units;
 
 pub use score::GraspFeatures;
 
@@ -321,6 +325,10 @@ pub struct PlanRequest<'a> {
     /// The frame's colour image at the depth's resolution, when the request
     /// sent one: its edges set a load's face directions ([`edges`]).
     pub rgb: Option<&'a image::RgbImage>,
+    /// Unit loads known by their footprint: without `unit_height`, a load
+    /// of one's footprint standing two or more of its units tall is gripped
+    /// within its top unit ([`units`]).
+    pub unit_loads: &'a [units::UnitLoad],
 }
 
 /// A unit-load pick or a bulk bite.
@@ -493,6 +501,8 @@ pub(crate) struct Context<'a> {
     pub max_grasps: usize,
     /// The colour image's edges, where the request sent one.
     pub edges: Option<edges::EdgeVoter<'a>>,
+    /// Unit loads known by their footprint ([`PlanRequest::unit_loads`]).
+    pub unit_loads: &'a [units::UnitLoad],
 }
 
 /// Most cells in the height map; the cell grows when a view would exceed it.
@@ -806,6 +816,7 @@ pub fn plan(req: &PlanRequest) -> PlanOutput {
         depth: req.depth,
         max_grasps: req.max_grasps,
         edges: req.rgb.and_then(|img| edges::EdgeVoter::new(img, &cam)),
+        unit_loads: req.unit_loads,
     };
     let mut rejected = RejectCounts::default();
     // A grab only digs (everything in view is material to it) and jaws only pick.

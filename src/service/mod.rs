@@ -106,6 +106,9 @@ pub struct EngineConfig {
     /// The engine starts with this one; a reload replaces it.
     #[serde(skip)]
     pub calibration: Option<Arc<CalibrationSet>>,
+    /// Unit loads the planner knows by their footprint (`[[unit_loads]]`).
+    #[serde(skip)]
+    pub unit_loads: Arc<[grasp::units::UnitLoad]>,
 }
 
 impl Default for EngineConfig {
@@ -116,6 +119,7 @@ impl Default for EngineConfig {
             default_max_grasps: 5,
             decode_limits: DecodeLimits::default(),
             calibration: None,
+            unit_loads: grasp::units::default_unit_loads(),
         }
     }
 }
@@ -164,6 +168,9 @@ pub struct Decoded {
     pub max_grasps: usize,
     /// Height of one unit load, from the request's stowage-plan hint.
     pub unit_height: Option<f64>,
+    /// Unit loads known by their footprint, for stacks the request gives no
+    /// unit height for: the server's catalogue (validation sets the default).
+    pub unit_loads: Arc<[grasp::units::UnitLoad]>,
 }
 
 fn ms(d: Duration) -> f64 {
@@ -360,8 +367,12 @@ impl Engine {
             (m.input_size, m.structure_prior)
         };
         let priors = self.priors.clone();
+        let unit_loads = self.config.unit_loads.clone();
         let (decoded, prepared) = blocking(move || {
-            let d = request::validate(raw, &limits, default_grasps)?;
+            let d = Decoded {
+                unit_loads,
+                ..request::validate(raw, &limits, default_grasps)?
+            };
             let prepared = match &d.rgb {
                 Some(rgb) => {
                     // The empty hold as the model's prior, when the request describes it
@@ -542,6 +553,7 @@ pub fn reconstruct_and_plan(
         prediction_only: source == DepthSource::Predicted,
         unit_height: d.unit_height,
         rgb: d.rgb.as_ref(),
+        unit_loads: &d.unit_loads,
     });
     telemetry::plan_outcome(out.grasps.len(), out.diagnostics.last_resort);
     // Why a frame got few or no grasps: the candidates rejected, by reason.

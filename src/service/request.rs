@@ -302,5 +302,6 @@ pub fn validate(
         floor_z,
         max_grasps,
         unit_height,
+        unit_loads: crate::grasp::units::default_unit_loads(),
     })
 }
