@@ -28,6 +28,15 @@ data:
     provider = "cpu"
     drain_timeout_s = 20
     log_json = true
+    # Unit loads known by their footprint: a load of one's footprint standing two or
+    # three of its units tall is gripped within its top unit when a request gives no
+    # unit_height_m. List the bagged units this quay handles; `unit_loads = []` (before
+    # any table) turns the catalogue off. This entry is the default.
+    [[unit_loads]]
+    name = "sack_50kg"
+    short_side_m = [0.60, 0.65]
+    long_side_m = [0.95, 1.10]
+    unit_height_m = [0.15, 0.25]
 ---
 apiVersion: apps/v1
 kind: Deployment
