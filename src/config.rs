@@ -318,5 +318,9 @@ mod tests {
         assert_eq!(c.grpc_addr.port(), 50051);
         assert!(c.calibration.is_absolute(), "{}", c.calibration.display());
         assert!(c.model.is_absolute(), "{}", c.model.display());
+        assert_eq!(
+            c.unit_loads,
+            crate::grasp::units::default_unit_loads().to_vec()
+        );
     }
 }
