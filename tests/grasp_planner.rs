@@ -24,7 +24,7 @@ use quaygrasp::eval::has_reachable_load;
 use quaygrasp::grasp::collision::{sweep, CellPoints, JawBox};
 use quaygrasp::grasp::fit::{fit_plane, pca_xy, rotate, tool_quaternion, Moments};
 use quaygrasp::grasp::heightmap::{HeightMap, Rect};
-use quaygrasp::grasp::units::default_unit_loads;
+use quaygrasp::grasp::units::{default_unit_loads, UnitLoad};
 use quaygrasp::grasp::{
     plan, DepthImage, GraspKind, GripperKind, GripperSpec, PlanOutput, PlanRequest, Workspace,
 };
@@ -1485,11 +1485,14 @@ fn a_layer_twice_its_peers_size_ranks_below_them_in_a_hold() {
 }
 
 /// Sacks stacked flush look like one load as tall as the stack. Jaws driven
-/// the full finger depth would reach past the top sack into the one below;
-/// with measured depth they grip 60 % of the height (plus the top's noise),
-/// which holds a load that is one piece and stays clear of most of the next
-/// sack down. A load taller than the fingers still gets their full depth, and
-/// a prediction's heights (about half the truth) do not bound the grip.
+/// the full finger depth would reach past the top sack into the one below.
+/// With measured depth and no unit known (the catalogue off) they grip 60 %
+/// of the height (plus the top's noise), which holds a load that is one
+/// piece and stays clear of most of the next sack down. With the default
+/// catalogue the stack's sack footprint and height (three tiers of 0.2 m)
+/// keep the tips inside the top sack, at least 60 % of it deep. A load
+/// taller than the fingers still gets their full depth, and a prediction's
+/// heights (about half the truth) bound nothing.
 #[test]
 fn jaws_grip_a_low_stack_only_as_deep_as_its_height_calls_for() {
     let ws = test_workspace();
@@ -1501,25 +1504,45 @@ fn jaws_grip_a_low_stack_only_as_deep_as_its_height_calls_for() {
         height,
     };
     let g = hold_gripper();
-    let grip_of = |height: f64, prediction_only: bool| {
+    let catalogue = default_unit_loads();
+    let grip_of = |height: f64, prediction_only: bool, unit_loads: &[UnitLoad]| {
         let depth = render_boxes(&cam, &[stack(height)]);
-        let out = plan_depth(&depth, &cam, &g, Some(&ws), 0.0, prediction_only);
+        let out = plan(&PlanRequest {
+            depth: &depth,
+            camera: &cam,
+            gripper: &g,
+            workspace: Some(&ws),
+            floor_z: 0.0,
+            max_grasps: 5,
+            sensor_valid: None,
+            prediction_only,
+            unit_height: None,
+            rgb: None,
+            unit_loads,
+        });
         top_grasp(&out).features.grip_depth
     };
     // Three 0.2 m sacks: 0.6 m, fingers 0.5 m deep.
-    let low = grip_of(0.6, false);
+    let low = grip_of(0.6, false, &[]);
     assert!(
         (0.36..0.42).contains(&low),
         "grip {low} on a 0.6 m stack (fingers {})",
         g.finger_depth
     );
-    let tall = grip_of(1.2, false);
-    assert!((tall - g.finger_depth).abs() < 1e-9, "grip {tall}");
-    let predicted = grip_of(0.6, true);
+    let in_top_sack = grip_of(0.6, false, &catalogue);
     assert!(
-        predicted > g.finger_depth - 0.05,
-        "grip {predicted} on a predicted stack"
+        (0.12..0.2).contains(&in_top_sack),
+        "grip {in_top_sack} on three catalogued 0.2 m sacks"
     );
+    for unit_loads in [&[][..], &catalogue[..]] {
+        let tall = grip_of(1.2, false, unit_loads);
+        assert!((tall - g.finger_depth).abs() < 1e-9, "grip {tall}");
+        let predicted = grip_of(0.6, true, unit_loads);
+        assert!(
+            predicted > g.finger_depth - 0.05,
+            "grip {predicted} on a predicted stack"
+        );
+    }
 }
 
 #[test]
