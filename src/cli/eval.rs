@@ -49,6 +49,11 @@ pub struct EvalArgs {
     /// would. Off by default: the protocol's figures are without it.
     #[arg(long)]
     unit_height_hint: bool,
+    /// Plan without the unit-load catalogue (`[[unit_loads]]`; the service's
+    /// default holds the 50 kg sack): stacks of sacks are then gripped by
+    /// their whole height, as before the twenty-sixth pass.
+    #[arg(long)]
+    no_unit_loads: bool,
 }
 
 pub fn run(args: EvalArgs) -> Result<()> {
@@ -88,6 +93,10 @@ pub fn run(args: EvalArgs) -> Result<()> {
         let engine = Arc::new(Engine::new(
             EngineConfig {
                 max_timeout: Duration::from_secs(120),
+                unit_loads: match args.no_unit_loads {
+                    true => Arc::from(Vec::new()),
+                    false => crate::grasp::units::default_unit_loads(),
+                },
                 ..Default::default()
             },
             batcher,

@@ -490,6 +490,8 @@ pub struct Results {
     pub mode: &'static str,
     /// Whether requests carried the stowage plan's unit height.
     pub unit_height_hint: bool,
+    /// The unit-load catalogue the planner ran with, by name.
+    pub unit_loads: Vec<String>,
     pub seed: u64,
     pub scenes: usize,
     pub classes: BTreeMap<String, Tally>,
@@ -617,6 +619,7 @@ pub async fn run(engine: Arc<Engine>, cfg: &EvalConfig, out: &Path) -> Result<Re
         scenario: cfg.scenario.name(),
         mode: cfg.mode.name(),
         unit_height_hint: cfg.unit_height_hint,
+        unit_loads: engine.config.unit_loads.iter().map(|u| u.name.clone()).collect(),
         seed: cfg.seed,
         scenes: cfg.scenes,
         classes: classes.into_iter().map(|(k, v)| (k, tally(v))).collect(),
