@@ -619,7 +619,12 @@ pub async fn run(engine: Arc<Engine>, cfg: &EvalConfig, out: &Path) -> Result<Re
         scenario: cfg.scenario.name(),
         mode: cfg.mode.name(),
         unit_height_hint: cfg.unit_height_hint,
-        unit_loads: engine.config.unit_loads.iter().map(|u| u.name.clone()).collect(),
+        unit_loads: engine
+            .config
+            .unit_loads
+            .iter()
+            .map(|u| u.name.clone())
+            .collect(),
         seed: cfg.seed,
         scenes: cfg.scenes,
         classes: classes.into_iter().map(|(k, v)| (k, tally(v))).collect(),
