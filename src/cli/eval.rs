@@ -93,9 +93,10 @@ pub fn run(args: EvalArgs) -> Result<()> {
         let engine = Arc::new(Engine::new(
             EngineConfig {
                 max_timeout: Duration::from_secs(120),
-                unit_loads: match args.no_unit_loads {
-                    true => Arc::from(Vec::new()),
-                    false => crate::grasp::units::default_unit_loads(),
+                unit_loads: if args.no_unit_loads {
+                    Arc::from(Vec::new())
+                } else {
+                    crate::grasp::units::default_unit_loads()
                 },
                 ..Default::default()
             },

@@ -70,14 +70,23 @@ impl UnitLoad {
     /// where only one unit fits (or none: a taller load is something else).
     pub fn tiers(&self, height: f64) -> Option<Tiers> {
         let [lo, hi] = self.unit_height_m;
-        let allowed: Vec<f64> = (2..=MAX_TIERS)
+        // Called per yaw of every catalogued load: folded, not collected.
+        (2..=MAX_TIERS)
             .map(|n| height / n as f64)
             .filter(|h| *h >= TIER_LOW_SHARE * lo && *h <= hi)
             .map(|h| h.clamp(lo, hi))
-            .collect();
-        let shortest = allowed.iter().copied().reduce(f64::min)?;
-        let tallest = allowed.iter().copied().reduce(f64::max)?;
-        Some(Tiers { shortest, tallest })
+            .fold(None, |t: Option<Tiers>, h| {
+                Some(t.map_or(
+                    Tiers {
+                        shortest: h,
+                        tallest: h,
+                    },
+                    |t| Tiers {
+                        shortest: t.shortest.min(h),
+                        tallest: t.tallest.max(h),
+                    },
+                ))
+            })
     }
 
     /// Why this entry cannot be used, if it cannot.
