@@ -1316,6 +1316,43 @@ fn loads_near_the_hatch_edge_from_the_eval_are_gripped_with_less_clearance() {
     }
 }
 
+/// A camera low over a heap near the hatch's edge, from the eval (hold seed
+/// 16, attempt 124, sensor depth): no material in view keeps the open grab
+/// clear of the coaming at every yaw, and the plan was empty. A grab closing
+/// along that edge keeps only half its jaw width towards it; such a bite is
+/// planned, its footprint keeps the clearance inside the hatch, and it passes
+/// the eval's judge.
+#[test]
+fn a_heap_seen_only_near_the_hatch_edge_is_bitten_closing_along_it() {
+    use quaygrasp::eval::{attempt, judge};
+    let frame = attempt(Scenario::Hold, 16, 124, true);
+    assert!(frame.scene.objects[0].heap.is_some());
+    let top = eval_top_grasp(&frame, None, true).expect("a bite");
+    assert_eq!(top.kind, GraspKind::Dig);
+    let hatch = &frame.scene.structure.as_ref().unwrap().hatch;
+    // The closing axis runs along the nearer hatch edge's direction.
+    let c = top.position;
+    let to_x_edge = (c[0] - hatch.min[0]).min(hatch.max[0] - c[0]);
+    let to_y_edge = (c[1] - hatch.min[1]).min(hatch.max[1] - c[1]);
+    let along = if to_x_edge < to_y_edge {
+        top.closing_axis[1]
+    } else {
+        top.closing_axis[0]
+    };
+    assert!(
+        along.abs() > 0.99,
+        "closing axis {:?} at {c:?}",
+        top.closing_axis
+    );
+    let verdict = judge::judge(&frame.scene, &top);
+    assert!(
+        verdict.success(),
+        "{:?}, bite {:?}",
+        verdict.failed,
+        verdict.bite_m3
+    );
+}
+
 /// Loads of nearly one height stowed 7–18 cm apart, from the eval (hold seeds
 /// 15 and 16, sensor depth): cells straddling the gap took the loads' tops,
 /// so the two tops were one layer and the jaws closed on its middle, in the

@@ -185,45 +185,71 @@ fn segment_digs(ctx: &Context, si: u32, id: u32, rejected: &mut RejectCounts) ->
     let inner = (margin / cell).ceil() as usize;
     let interior =
         |i: usize, j: usize| i >= inner && j >= inner && i + inner < nx && j + inner < ny;
-    // Landing level per allowed cell (NaN elsewhere).
-    let mut level = vec![f32::NAN; nx * ny];
-    let mut levels: Vec<f32> = Vec::new();
-    let mut edge_levels: Vec<f32> = Vec::new();
-    for j in rm..ny - rm {
-        for i in rm..nx - rm {
-            let k = j * nx + i;
-            if !material(k) {
-                continue;
-            }
-            let (x, y) = hm.centre(k);
-            if let Some(ws) = ctx.ws {
-                let lo = [ws.hatch_min[0] + margin, ws.hatch_min[1] + margin];
-                let hi = [ws.hatch_max[0] - margin, ws.hatch_max[1] - margin];
-                if x < lo[0] || x > hi[0] || y < lo[1] || y > hi[1] {
+    // Landing level per cell whose centre keeps `hatch_margin` inside the hatch
+    // (NaN elsewhere), and the levels of the interior cells (else the edge's).
+    let landing_levels = |hatch_margin: f64| {
+        let mut level = vec![f32::NAN; nx * ny];
+        let mut levels: Vec<f32> = Vec::new();
+        let mut edge_levels: Vec<f32> = Vec::new();
+        for j in rm..ny - rm {
+            for i in rm..nx - rm {
+                let k = j * nx + i;
+                if !material(k) {
                     continue;
                 }
-            }
-            let (i0, j0) = (i.saturating_sub(r), j.saturating_sub(r));
-            let (i1, j1) = ((i + r + 1).min(nx), (j + r + 1).min(ny));
-            let (s, c) = box_of(i0, j0, i1, j1);
-            let (_, seen) = box_seen(i0, j0, i1, j1);
-            let area = ((i1 - i0) * (j1 - j0)) as f64;
-            // Mostly material among what was seen, and enough seen at all.
-            if c == 0 || (c as f64) < MIN_MATERIAL_SHARE * seen as f64 || (seen as f64) < 0.3 * area
-            {
-                continue;
-            }
-            let v = (s / c as f64) as f32;
-            level[k] = v;
-            if interior(i, j) {
-                levels.push(v);
-            } else {
-                edge_levels.push(v);
+                let (x, y) = hm.centre(k);
+                if let Some(ws) = ctx.ws {
+                    let lo = [
+                        ws.hatch_min[0] + hatch_margin,
+                        ws.hatch_min[1] + hatch_margin,
+                    ];
+                    let hi = [
+                        ws.hatch_max[0] - hatch_margin,
+                        ws.hatch_max[1] - hatch_margin,
+                    ];
+                    if x < lo[0] || x > hi[0] || y < lo[1] || y > hi[1] {
+                        continue;
+                    }
+                }
+                let (i0, j0) = (i.saturating_sub(r), j.saturating_sub(r));
+                let (i1, j1) = ((i + r + 1).min(nx), (j + r + 1).min(ny));
+                let (s, c) = box_of(i0, j0, i1, j1);
+                let (_, seen) = box_seen(i0, j0, i1, j1);
+                let area = ((i1 - i0) * (j1 - j0)) as f64;
+                // Mostly material among what was seen, and enough seen at all.
+                if c == 0
+                    || (c as f64) < MIN_MATERIAL_SHARE * seen as f64
+                    || (seen as f64) < 0.3 * area
+                {
+                    continue;
+                }
+                let v = (s / c as f64) as f32;
+                level[k] = v;
+                if interior(i, j) {
+                    levels.push(v);
+                } else {
+                    edge_levels.push(v);
+                }
             }
         }
-    }
-    if levels.is_empty() {
-        levels = edge_levels;
+        if levels.is_empty() {
+            levels = edge_levels;
+        }
+        (level, levels)
+    };
+    let (mut level, mut levels) = landing_levels(margin);
+    // Nothing in view keeps the open grab clear of the coaming whatever its yaw
+    // (a camera low over a heap near the hatch's edge). A grab closing along
+    // that edge keeps only half its jaw width towards it, so centres nearer
+    // the edge are tried, each yaw kept only while its footprint keeps the
+    // clearance inside the opening (`bite`). Only then: on hold depth (seeds
+    // 11-16) such centres near the coaming, added beside the others, took
+    // less than their estimate (a slope rising on out of the opening).
+    let mut min_reach = 0.0;
+    let narrow = g.jaw_width / 2.0 + p.clearance;
+    if levels.is_empty() && narrow < margin {
+        (level, levels) = landing_levels(narrow);
+        min_reach = p.clearance;
     }
     if levels.is_empty() {
         rejected.outside_workspace += 1;
@@ -283,7 +309,7 @@ fn segment_digs(ctx: &Context, si: u32, id: u32, rejected: &mut RejectCounts) ->
         .chain(grid)
         .filter_map(|(v, k)| {
             let (x, y) = hm.centre(k);
-            bite(ctx, [x, y], v as f64, (lo_level, hi_level), id)
+            bite(ctx, [x, y], v as f64, (lo_level, hi_level), id, min_reach)
         })
         .collect();
     bites.sort_by(|a, b| b.confidence.total_cmp(&a.confidence));
@@ -378,7 +404,15 @@ struct Bite {
 }
 
 /// The best of [`DIG_YAWS`] bites at `centre`; `level` is the landing level there.
-fn bite(ctx: &Context, centre: [f64; 2], level: f64, range: (f64, f64), id: u32) -> Option<Grasp> {
+/// A yaw whose open footprint keeps less than `min_reach` inside the hatch is skipped.
+fn bite(
+    ctx: &Context,
+    centre: [f64; 2],
+    level: f64,
+    range: (f64, f64),
+    id: u32,
+    min_reach: f64,
+) -> Option<Grasp> {
     let hm = ctx.hm;
     let g = ctx.gripper;
     let p = &ctx.params;
@@ -405,7 +439,7 @@ fn bite(ctx: &Context, centre: [f64; 2], level: f64, range: (f64, f64), id: u32)
                 .fold(f64::INFINITY, f64::min),
             None => f64::INFINITY,
         };
-        if reach < 0.0 {
+        if reach < min_reach {
             continue;
         }
         // Where the jaws land sets the bite. A jaw over unseen material
