@@ -1353,6 +1353,35 @@ fn a_heap_seen_only_near_the_hatch_edge_is_bitten_closing_along_it() {
     );
 }
 
+/// Calibration weights from the bench eval (seeds 14 and 15, sensor depth):
+/// the knob is a top layer 20 mm above the body, which the depth edge's
+/// dropped pixels cut off into separate lower layers. Gripped alone, the knob
+/// held the fingers above the body (`width`, `depth`). The knob stands on the
+/// body all round, so the jaws open for the body and reach their depth; the
+/// top grasp passes the eval's judge.
+#[test]
+fn a_knob_on_its_body_is_gripped_by_the_body() {
+    use quaygrasp::eval::{attempt, judge};
+    for (seed, k) in [(14, 17), (15, 53)] {
+        let frame = attempt(Scenario::Bench, seed, k, true);
+        let weight = &frame.scene.objects[0];
+        assert_eq!(weight.class, "weight");
+        let top = eval_top_grasp(&frame, None, true).expect("a grasp");
+        assert!(
+            top.width > weight.size[0],
+            "seed {seed}, attempt {k}: opened {:.3} for a {:.3} body",
+            top.width,
+            weight.size[0]
+        );
+        let verdict = judge::judge(&frame.scene, &top);
+        assert!(
+            verdict.success(),
+            "seed {seed}, attempt {k}: {:?}",
+            verdict.failed
+        );
+    }
+}
+
 /// Loads of nearly one height stowed 7–18 cm apart, from the eval (hold seeds
 /// 15 and 16, sensor depth): cells straddling the gap took the loads' tops,
 /// so the two tops were one layer and the jaws closed on its middle, in the

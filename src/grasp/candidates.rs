@@ -879,13 +879,20 @@ fn evaluate(
     // A round load is widest below its top layer, on its flanks (a lying
     // coil's chord at the finger depth is short of its diameter): the jaws
     // open past the flanks too, by at most half the top's width again (a
-    // flank walked into a neighbour's valley must not swell the opening).
+    // flank walked into a neighbour's valley must not swell the opening),
+    // except for a knob standing on its body's shoulder all round (a
+    // calibration weight's, 0.45 of the body's width): bench depth 708 → 719
+    // of 810 (seeds 11–16), rgbd 711 → 719, none lost; the hold unchanged.
     // The flanks are the object's own, not obstacles, in the sweeps: keeping
     // them as obstacles lost 3 + 3 attempts on hold seed 12.
     let width = (full_extent + f.pixel_area.sqrt())
         .clamp(
             width,
-            (1.5 * width).min(round_width_cap(width, top_h, f, p.sigma)),
+            match ctx.seg.objects[oi].shouldered {
+                // A knob's flank is its own body, round it on every side.
+                true => round_width_cap(width, top_h, f, p.sigma),
+                false => (1.5 * width).min(round_width_cap(width, top_h, f, p.sigma)),
+            },
         )
         .min(g.max_opening);
     // `mid`: offsets from the centroid across the jaws (s) and along them (t).

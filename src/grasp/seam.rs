@@ -189,6 +189,7 @@ fn split(o: Object, pts: Vec<[f64; 3]>, input: &SeamInput, depth: u32, out: &mut
                 .fold(f32::MIN, f32::max),
             cut_h: o.cut_h,
             hidden_rim: o.hidden_rim,
+            shouldered: o.shouldered,
             cells,
             flank,
         };

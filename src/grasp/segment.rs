@@ -22,6 +22,9 @@
 //!    gap, which noise and the loads' flanks bridge in places, would
 //!    otherwise be one object whose centre lies in the gap. Halves of one
 //!    long load, meeting end to end, are joined again.
+//! 6. A top layer standing on a lower part all round, centred on it (a
+//!    knob on its body, which the step segments apart), gets that part as
+//!    its flank (`mark_shoulders`).
 
 use super::fit::Moments;
 use super::heightmap::{HeightMap, UNKNOWN};
@@ -127,7 +130,19 @@ pub struct Object {
     /// Cells of its flank: the same segment below the top layer, walked
     /// downhill from it. A round load (a lying coil, a sack) is widest there.
     pub flank: Vec<u32>,
+    /// The top layer stands on a lower part of its load all round, centred
+    /// on it (see [`mark_shoulders`]): a knob on its body, as a calibration
+    /// weight's. That part's layers are in `flank`, and the jaws may open
+    /// past the top for them.
+    pub shouldered: bool,
 }
+
+/// Least share of a top layer's rim cells whose seen neighbours all lie a
+/// step down on foreground (not the floor) for the layer to count as
+/// standing on a shoulder of its load. A load stacked on a like one (sacks,
+/// crates) overhangs or shares an edge and borders the floor or a gap on at
+/// least one side.
+const SHOULDER_SHARE: f64 = 0.8;
 
 /// The result of segmenting one height map.
 #[derive(Debug, Clone, Default)]
@@ -696,6 +711,7 @@ fn peel(hm: &HeightMap, h: &[f32], p: &SegmentParams, seg: &mut Segmentation) {
                     top_h,
                     hidden_rim: 0.0,
                     flank: Vec::new(),
+                    shouldered: false,
                 });
             }
         }
@@ -708,6 +724,7 @@ fn peel(hm: &HeightMap, h: &[f32], p: &SegmentParams, seg: &mut Segmentation) {
             seg.object_of_cell[c as usize] = oi as u32;
         }
     }
+    mark_shoulders(hm, h, p, seg);
     // Rim cells next to something higher (another load on top, or the
     // neighbour that occludes part of this one) suggest the layer is not all seen.
     for oi in 0..seg.objects.len() {
@@ -738,6 +755,114 @@ fn peel(hm: &HeightMap, h: &[f32], p: &SegmentParams, seg: &mut Segmentation) {
         };
     }
 }
+
+/// Marks the top layers standing on a lower part of their load all round and
+/// gives them that part's layers (and their flanks) as flank. A calibration
+/// weight's knob is a top layer 20 mm above its body, and the step (with the
+/// depth edge's dropped pixels between) segments the body apart as lower
+/// layers; gripped alone, the knob held the fingers 20 mm above the body
+/// (bench depth, seeds 11–16: 10 weights failed `width` and `depth`). A layer
+/// qualifies when [`SHOULDER_SHARE`] of its rim cells see only steps down onto
+/// foreground (cells without data do not count), at least
+/// [`SHOULDER_CONTACT_SHARE`] of them touch such a step, and the load's centre
+/// lies under it ([`SHOULDER_CENTRE_SHARE`]).
+fn mark_shoulders(hm: &HeightMap, h: &[f32], p: &SegmentParams, seg: &mut Segmentation) {
+    let mut flank_of = vec![NONE; hm.len()];
+    for (oi, o) in seg.objects.iter().enumerate() {
+        for &c in &o.flank {
+            flank_of[c as usize] = oi as u32;
+        }
+    }
+    let mut shoulders: Vec<(usize, Vec<u32>)> = Vec::new();
+    for (oi, o) in seg.objects.iter().enumerate() {
+        let (mut rim, mut shouldered, mut contacts) = (0usize, 0usize, 0usize);
+        let mut below: Vec<u32> = Vec::new();
+        for &c in &o.cells {
+            let mut on_rim = false;
+            let mut all_lower = true;
+            for q in neighbours(hm, c as usize) {
+                let oq = seg.object_of_cell[q];
+                if oq == oi as u32 {
+                    continue;
+                }
+                on_rim = true;
+                // No data beside a top layer (the depth edge's dropped pixels)
+                // neither shows the floor nor a shoulder.
+                if !hm.known(q) {
+                    continue;
+                }
+                // A step down onto foreground (not the floor) of any segment:
+                // a load's lower part segments apart from its top across the step.
+                let lower = h[q] > p.min_height && h[q] + p.max_step < h[c as usize];
+                if !lower {
+                    all_lower = false;
+                    continue;
+                }
+                contacts += 1;
+                if oq != NONE && !below.contains(&oq) {
+                    below.push(oq);
+                }
+                if flank_of[q] != NONE && flank_of[q] != oi as u32 && !below.contains(&flank_of[q])
+                {
+                    below.push(flank_of[q]);
+                }
+            }
+            if on_rim {
+                rim += 1;
+                shouldered += usize::from(all_lower);
+            }
+        }
+        if !below.is_empty()
+            && shouldered as f64 >= SHOULDER_SHARE * rim as f64
+            && contacts as f64 >= SHOULDER_CONTACT_SHARE * rim as f64
+        {
+            shoulders.push((oi, below));
+        }
+    }
+    for (oi, below) in shoulders {
+        let cells: Vec<u32> = below
+            .iter()
+            .flat_map(|&b| {
+                let b = &seg.objects[b as usize];
+                b.cells.iter().chain(&b.flank).copied().collect::<Vec<_>>()
+            })
+            .collect();
+        // A knob stands on the middle of its body; a lump or a smaller load
+        // off the middle of a larger one's top is no part to open for.
+        let top = &seg.objects[oi].cells;
+        let (tc, wc) = (centroid(hm, top), centroid(hm, top.iter().chain(&cells)));
+        let radius = (top.len() as f64 / std::f64::consts::PI).sqrt() * hm.cell;
+        if (tc[0] - wc[0]).hypot(tc[1] - wc[1]) > SHOULDER_CENTRE_SHARE * radius {
+            continue;
+        }
+        let o = &mut seg.objects[oi];
+        o.flank.extend(cells);
+        o.shouldered = true;
+    }
+}
+
+/// Farthest a knob's centre may lie from its load's (knob and shoulder
+/// together), as a share of the knob's radius: the load's centre lies under
+/// the knob. Bench weights (depth, seed 14) were 0.2–0.75 off; a lump on a
+/// steel coil's top, 1.7 (hold rgbd, seed 11, attempt 34).
+const SHOULDER_CENTRE_SHARE: f64 = 1.0;
+
+/// Mean xy of cell centres.
+fn centroid<'a>(hm: &HeightMap, cells: impl IntoIterator<Item = &'a u32>) -> [f64; 2] {
+    let (mut x, mut y, mut n) = (0.0, 0.0, 0usize);
+    for &c in cells {
+        let (cx, cy) = hm.centre(c as usize);
+        x += cx;
+        y += cy;
+        n += 1;
+    }
+    let n = n.max(1) as f64;
+    [x / n, y / n]
+}
+
+/// Least share of a top layer's rim cells, counted in contacts with a lower
+/// layer, for it to stand on a shoulder rather than in a ring of missing data.
+const SHOULDER_CONTACT_SHARE: f64 = 0.25;
 
 #[cfg(test)]
 mod tests {
@@ -912,6 +1037,47 @@ mod tests {
                 [x / n, y / n]
             })
             .collect()
+    }
+
+    /// A knob 20 mm above the middle of its round body segments apart from it
+    /// across the step; it stands on the body all round and gets the body as
+    /// its flank. The same knob off the middle, and a load on the bare
+    /// floor, do not.
+    #[test]
+    fn a_knob_on_the_middle_of_its_body_stands_on_a_shoulder() {
+        let sigma = 0.002;
+        let disk = |ci: i32, cj: i32, r: i32| {
+            move |i: i32, j: i32| (i - ci).pow(2) + (j - cj).pow(2) <= r * r
+        };
+        let knob_at = |ci: i32| {
+            let (hm, mut h) = noisy_floor(sigma, 5);
+            raise(&mut h, 0.05, disk(20, 20, 9));
+            raise(&mut h, 0.02, disk(ci, 20, 3));
+            let seg = segment(&hm, &h, &load_params(sigma));
+            let top = seg
+                .objects
+                .iter()
+                .max_by(|a, b| a.top_h.total_cmp(&b.top_h))
+                .expect("objects")
+                .clone();
+            assert!(top.top_h > 0.065, "the knob is the highest layer");
+            top
+        };
+        let centred = knob_at(20);
+        assert!(centred.shouldered);
+        assert!(
+            centred.flank.len() > 150,
+            "the body's cells are the knob's flank: {}",
+            centred.flank.len()
+        );
+        assert!(!knob_at(25).shouldered, "a knob off the middle");
+        let (hm, mut h) = noisy_floor(sigma, 5);
+        raise(&mut h, 0.05, disk(20, 20, 5));
+        let seg = segment(&hm, &h, &load_params(sigma));
+        assert!(
+            seg.objects.iter().all(|o| !o.shouldered),
+            "a load on the floor"
+        );
     }
 
     /// Two loads side by side across a two-cell gap that noise bridges at
