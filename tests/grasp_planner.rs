@@ -1382,6 +1382,34 @@ fn a_knob_on_its_body_is_gripped_by_the_body() {
     }
 }
 
+/// Gears from the bench eval (seeds 11 and 13, sensor depth), 11 mm tall
+/// under σ of 2–4 mm: the outline's rim cells fall under the foreground
+/// threshold and the top measured 13–18 mm narrow, so the jaws closed on the
+/// teeth (`width`). A load that low gets a cell more each side; the opening
+/// clears the gear and the top grasp passes the eval's judge.
+#[test]
+fn a_load_a_few_sigma_tall_on_a_bench_is_opened_for_its_lost_rim() {
+    use quaygrasp::eval::{attempt, judge};
+    for (seed, k) in [(11, 60), (13, 15)] {
+        let frame = attempt(Scenario::Bench, seed, k, true);
+        let gear = &frame.scene.objects[0];
+        assert_eq!(gear.class, "gear");
+        let top = eval_top_grasp(&frame, None, true).expect("a grasp");
+        let opening = top.width + 2.0 * top.features.opening_margin;
+        let extent = judge::extent_along(gear, &Vector3::from(top.closing_axis));
+        assert!(
+            opening > extent,
+            "seed {seed}, attempt {k}: opened {opening:.3} for {extent:.3}"
+        );
+        let verdict = judge::judge(&frame.scene, &top);
+        assert!(
+            verdict.success(),
+            "seed {seed}, attempt {k}: {:?}",
+            verdict.failed
+        );
+    }
+}
+
 /// Loads of nearly one height stowed 7–18 cm apart, from the eval (hold seeds
 /// 15 and 16, sensor depth): cells straddling the gap took the loads' tops,
 /// so the two tops were one layer and the jaws closed on its middle, in the

@@ -825,6 +825,10 @@ fn crown_direction(q: &QuadricMoments, points: u32, top_h: f32) -> Option<[f64; 
     round.then_some(c.across)
 }
 
+/// Height, in noise σ, below which a load's outline is taken to have lost its
+/// rim cells (see `evaluate`).
+const LOW_LOAD_SIGMAS: f64 = 8.0;
+
 /// The widest a load's flanks may open the jaws, given its top layer's
 /// `width`: a round load lying on the floor is as wide as it stands tall
 /// (plus a pixel and the height's noise), so a load whose top layer is
@@ -895,6 +899,19 @@ fn evaluate(
             },
         )
         .min(g.max_opening);
+    // A load only a few σ tall loses its outline's rim cells under the
+    // foreground threshold (bench gears 11–17 mm tall under σ 2–4 mm
+    // measured up to 3 cells narrow, against a cell wide for taller parts),
+    // so the jaws open a cell wider each side. Not in a hold (a request with
+    // a workspace): sacks and bundles under σ of several centimetres lost
+    // more to the wider jaws than they gained. Bench seeds 11–16: depth 719 →
+    // 729 of 810, rgbd 719 → 728; hold rgbd 2189 → 2184 with it there.
+    let width =
+        if p.measured_heights && ctx.ws.is_none() && (top_h as f64) < LOW_LOAD_SIGMAS * p.sigma {
+            (width + 2.0 * cell).min(g.max_opening)
+        } else {
+            width
+        };
     // `mid`: offsets from the centroid across the jaws (s) and along them (t).
     let [ms, mt] = mid;
     let centre = [
