@@ -786,9 +786,10 @@ fn mark_shoulders(hm: &HeightMap, h: &[f32], p: &SegmentParams, seg: &mut Segmen
                     continue;
                 }
                 on_rim = true;
-                // No data beside a top layer (the depth edge's dropped pixels)
-                // neither shows the floor nor a shoulder.
-                if !hm.known(q) {
+                // No measurement beside a top layer (the depth edge's dropped
+                // pixels, or the prediction's fill of them) shows neither the
+                // floor nor a shoulder.
+                if !hm.known(q) || hm.measured[q] == 0 {
                     continue;
                 }
                 // A step down onto foreground (not the floor) of any segment:
