@@ -1353,6 +1353,29 @@ fn a_heap_seen_only_near_the_hatch_edge_is_bitten_closing_along_it() {
     );
 }
 
+/// Plans the bench eval's attempt `k` of `seed` from its sensor depth, checks
+/// the targeted part is a `class`, runs `check` on it and the top grasp, and
+/// asserts that the grasp passes the eval's judge.
+fn assert_bench_attempt_passes(
+    seed: u64,
+    k: usize,
+    class: &str,
+    check: impl Fn(&quaygrasp::sim::scene::SceneObject, &quaygrasp::grasp::Grasp),
+) {
+    use quaygrasp::eval::{attempt, judge};
+    let frame = attempt(Scenario::Bench, seed, k, true);
+    let part = &frame.scene.objects[0];
+    assert_eq!(part.class, class);
+    let top = eval_top_grasp(&frame, None, true).expect("a grasp");
+    check(part, &top);
+    let verdict = judge::judge(&frame.scene, &top);
+    assert!(
+        verdict.success(),
+        "seed {seed}, attempt {k}: {:?}",
+        verdict.failed
+    );
+}
+
 /// Calibration weights from the bench eval (seeds 14 and 15, sensor depth):
 /// the knob is a top layer 20 mm above the body, which the depth edge's
 /// dropped pixels cut off into separate lower layers. Gripped alone, the knob
@@ -1361,24 +1384,15 @@ fn a_heap_seen_only_near_the_hatch_edge_is_bitten_closing_along_it() {
 /// top grasp passes the eval's judge.
 #[test]
 fn a_knob_on_its_body_is_gripped_by_the_body() {
-    use quaygrasp::eval::{attempt, judge};
     for (seed, k) in [(14, 17), (15, 53)] {
-        let frame = attempt(Scenario::Bench, seed, k, true);
-        let weight = &frame.scene.objects[0];
-        assert_eq!(weight.class, "weight");
-        let top = eval_top_grasp(&frame, None, true).expect("a grasp");
-        assert!(
-            top.width > weight.size[0],
-            "seed {seed}, attempt {k}: opened {:.3} for a {:.3} body",
-            top.width,
-            weight.size[0]
-        );
-        let verdict = judge::judge(&frame.scene, &top);
-        assert!(
-            verdict.success(),
-            "seed {seed}, attempt {k}: {:?}",
-            verdict.failed
-        );
+        assert_bench_attempt_passes(seed, k, "weight", |weight, top| {
+            assert!(
+                top.width > weight.size[0],
+                "seed {seed}, attempt {k}: opened {:.3} for a {:.3} body",
+                top.width,
+                weight.size[0]
+            );
+        });
     }
 }
 
@@ -1389,24 +1403,16 @@ fn a_knob_on_its_body_is_gripped_by_the_body() {
 /// clears the gear and the top grasp passes the eval's judge.
 #[test]
 fn a_load_a_few_sigma_tall_on_a_bench_is_opened_for_its_lost_rim() {
-    use quaygrasp::eval::{attempt, judge};
     for (seed, k) in [(11, 60), (13, 15)] {
-        let frame = attempt(Scenario::Bench, seed, k, true);
-        let gear = &frame.scene.objects[0];
-        assert_eq!(gear.class, "gear");
-        let top = eval_top_grasp(&frame, None, true).expect("a grasp");
-        let opening = top.width + 2.0 * top.features.opening_margin;
-        let extent = judge::extent_along(gear, &Vector3::from(top.closing_axis));
-        assert!(
-            opening > extent,
-            "seed {seed}, attempt {k}: opened {opening:.3} for {extent:.3}"
-        );
-        let verdict = judge::judge(&frame.scene, &top);
-        assert!(
-            verdict.success(),
-            "seed {seed}, attempt {k}: {:?}",
-            verdict.failed
-        );
+        assert_bench_attempt_passes(seed, k, "gear", |gear, top| {
+            let opening = top.width + 2.0 * top.features.opening_margin;
+            let extent =
+                quaygrasp::eval::judge::extent_along(gear, &Vector3::from(top.closing_axis));
+            assert!(
+                opening > extent,
+                "seed {seed}, attempt {k}: opened {opening:.3} for {extent:.3}"
+            );
+        });
     }
 }
 
