@@ -26,6 +26,8 @@ for scenario in bench hold; do
             --mode "$mode" --out "$OUT/${scenario}_${mode}"
     done
 done
+protocol_s=$(( $(date +%s) - start ))
+echo "protocol set (2 protocols x 3 modes): ${protocol_s} s" >&2
 # The hold with sensor depth again, each request carrying the stowage plan's unit
 # height (unit_height_m), as a crane system that knows its cargo sends it. These runs
 # report only; the service's calibration maps come from the runs above.
@@ -67,4 +69,4 @@ for x in rows:
         x["scenario"], x["mode"], 100 * x["success_rate"], pose, x["ece"], x["ece_raw"],
         x["worst_class"], 100 * x["worst_class_success"], dig, x["no_passing_pick"]))
 PY
-echo "eval set: $(( $(date +%s) - start )) s; calibration -> model/calibration.json" >&2
+echo "eval set: $(( $(date +%s) - start )) s (the 6 protocol runs ${protocol_s} s of it); calibration -> model/calibration.json" >&2
