@@ -1396,6 +1396,34 @@ fn a_knob_on_its_body_is_gripped_by_the_body() {
     }
 }
 
+/// Screwdrivers from the bench eval (seed 11, sensor depth): the shaft, 6–9
+/// mm tall under σ of 2–3 mm, segments apart from the handle across the step
+/// down, and the load's centre estimated from the handle alone lay 0.29 of the
+/// screwdriver's length off its centre (every screwdriver's pose failed). The
+/// jaws stay on the handle, the grasp passes, and the load's centre, taken
+/// over the shaft too, is within the pose rule's 10 % of its length.
+#[test]
+fn a_screwdrivers_centre_is_estimated_over_its_shaft() {
+    use quaygrasp::eval::judge;
+    for k in [2, 11, 56] {
+        assert_bench_attempt_passes(11, k, "screwdriver", |screwdriver, top| {
+            let size = screwdriver.size[0];
+            let c = screwdriver.pose.translation_vector();
+            let [x, y, _] = top.object_centre.expect("a load centre");
+            let off = (x - c.x).hypot(y - c.y);
+            assert!(
+                off <= judge::POSE_POSITION_SHARE * size,
+                "attempt {k}: centre {off:.3} m off a {size:.3} m screwdriver"
+            );
+            let handle_off = (top.position[0] - c.x).hypot(top.position[1] - c.y);
+            assert!(
+                handle_off > 0.2 * size,
+                "attempt {k}: the jaws hold the handle, {handle_off:.3} m off the centre"
+            );
+        });
+    }
+}
+
 /// Gears from the bench eval (seeds 11 and 13, sensor depth), 11 mm tall
 /// under σ of 2–4 mm: the outline's rim cells fall under the foreground
 /// threshold and the top measured 13–18 mm narrow, so the jaws closed on the

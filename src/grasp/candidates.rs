@@ -486,7 +486,7 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
         if let Some(g) = &mut best {
             g.object_centre = Some(match centres[oi] {
                 Some([x, y]) => [x, y, ctx.floor.z_at(x, y) + obj.top_h as f64],
-                None => g.position,
+                None => load_centre(ctx, oi, g.position),
             });
         }
         out.extend(best);
@@ -715,6 +715,24 @@ fn footprint_centres(ctx: &Context) -> Vec<Option<[f64; 2]>> {
             ])
         })
         .collect()
+}
+
+/// The centre of object `oi`'s load where heights are measured: the jaws'
+/// centre `position`, moved along the load's axis to the middle of the load
+/// with the thin parts running on from its ends (a screwdriver's shaft; see
+/// [`super::segment::end_parts_extent`]).
+fn load_centre(ctx: &Context, oi: usize, position: [f64; 3]) -> [f64; 3] {
+    match super::segment::end_parts_extent(ctx.hm, ctx.seg, oi) {
+        Some((a, lo, hi)) => {
+            let shift = 0.5 * (lo + hi) - (position[0] * a[0] + position[1] * a[1]);
+            [
+                position[0] + shift * a[0],
+                position[1] + shift * a[1],
+                position[2],
+            ]
+        }
+        None => position,
+    }
 }
 
 /// Height tolerance of a peer, as a share of the object's height (loads of

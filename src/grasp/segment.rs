@@ -865,6 +865,110 @@ fn centroid<'a>(hm: &HeightMap, cells: impl IntoIterator<Item = &'a u32>) -> [f6
 /// layer, for it to stand on a shoulder rather than in a ring of missing data.
 const SHOULDER_CONTACT_SHARE: f64 = 0.25;
 
+/// A part running on from a load's end may stand at most this share of the
+/// load's height ...
+const END_PART_HEIGHT_SHARE: f64 = 0.6;
+/// ... and be at most this share of its width across ...
+const END_PART_WIDTH_SHARE: f64 = 0.6;
+/// ... and run along the load's axis at least this many times its own width
+/// (noise blobs beside a load are about as long as wide).
+const END_PART_ELONGATION: f64 = 1.5;
+/// A load this many times longer than wide has ends a part can run on from.
+const END_LOAD_ELONGATION: f64 = 1.5;
+
+/// The extent along its segment's major axis of object `oi`'s load with the
+/// thin, low parts running on from its ends: `(axis, lo, hi)`, the ends as
+/// projections of world xy onto `axis`. None where no such part lies there.
+///
+/// A screwdriver's shaft (6–9 mm tall, 2–4σ of a bench sensor, a third of the
+/// handle's width) segments apart from its handle across the step down, often
+/// in pieces with gaps of a few cells where it sank under the noise, and the
+/// load's centre taken from the handle alone lay 0.29 of its length off (bench
+/// depth and rgbd, seed 11: every screwdriver's pose failed). The jaws stay on
+/// the handle; only the estimate of the load's centre takes the parts. A part
+/// is a unit segment within the load's width across its axis, at most
+/// [`END_PART_HEIGHT_SHARE`] of its height and [`END_PART_WIDTH_SHARE`] of its
+/// width, [`END_PART_ELONGATION`] times longer along the axis than across, its
+/// centre beyond the load's end, and less than the load's width from the load
+/// or a part already taken.
+pub(crate) fn end_parts_extent(
+    hm: &HeightMap,
+    seg: &Segmentation,
+    oi: usize,
+) -> Option<([f64; 2], f64, f64)> {
+    let so = seg.objects.get(oi)?.segment;
+    let s = &seg.segments[so];
+    if s.kind != SegmentKind::Unit || s.extent_major < END_LOAD_ELONGATION * s.extent_minor {
+        return None;
+    }
+    let xy = |c: &u32| {
+        let (x, y) = hm.centre(*c as usize);
+        [x, y]
+    };
+    let pts: Vec<[f64; 2]> = s.cells.iter().map(xy).collect();
+    let axes = super::fit::pca_xy(&pts)?;
+    let (a, b) = (axes.major, axes.minor);
+    let along = |p: [f64; 2]| p[0] * a[0] + p[1] * a[1];
+    let across = |p: [f64; 2]| p[0] * b[0] + p[1] * b[1];
+    let half = hm.cell / 2.0;
+    // Span of cells (centres ± half a cell) along and across the axis.
+    let span = |cells: &[u32]| {
+        cells.iter().map(xy).fold(
+            [
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+            ],
+            |m, p| {
+                let (s, t) = (along(p), across(p));
+                [
+                    m[0].min(s - half),
+                    m[1].max(s + half),
+                    m[2].min(t - half),
+                    m[3].max(t + half),
+                ]
+            },
+        )
+    };
+    let load = span(&s.cells);
+    let (lo0, hi0) = (load[0], load[1]);
+    let mid_across = pts.iter().map(|&p| across(p)).sum::<f64>() / pts.len() as f64;
+    let half_width = s.extent_minor / 2.0;
+    let mut parts: Vec<[f64; 2]> = seg
+        .segments
+        .iter()
+        .enumerate()
+        .filter(|&(i, part)| {
+            i != so
+                && part.kind == SegmentKind::Unit
+                && part.top <= END_PART_HEIGHT_SHARE * s.top
+                && part.extent_minor <= END_PART_WIDTH_SHARE * s.extent_minor
+        })
+        .filter_map(|(_, part)| {
+            let m = span(&part.cells);
+            let centre = 0.5 * (m[0] + m[1]);
+            let inside =
+                m[2] >= mid_across - half_width - half && m[3] <= mid_across + half_width + half;
+            let elongated = m[1] - m[0] >= END_PART_ELONGATION * (m[3] - m[2]);
+            (inside && elongated && (centre < lo0 || centre > hi0)).then_some([m[0], m[1]])
+        })
+        .collect();
+    let (mut lo, mut hi) = (lo0, hi0);
+    let gap = s.extent_minor;
+    let before = parts.len();
+    // Parts join in a chain from the load outwards.
+    while let Some(k) = parts
+        .iter()
+        .position(|p| (p[1] > hi && p[0] - hi <= gap) || (p[0] < lo && lo - p[1] <= gap))
+    {
+        let p = parts.swap_remove(k);
+        lo = lo.min(p[0]);
+        hi = hi.max(p[1]);
+    }
+    (parts.len() < before).then_some((a, lo, hi))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1079,6 +1183,50 @@ mod tests {
             seg.objects.iter().all(|o| !o.shouldered),
             "a load on the floor"
         );
+    }
+
+    /// A long load (8 × 3 cells, 30 mm) with a thin part 11 mm tall running on
+    /// from one end in two pieces, each two cells from the next (a
+    /// screwdriver's handle and its shaft, sunk under the noise in places):
+    /// the extent runs over both pieces. A like line beside the load, or a
+    /// second load as tall beyond its end, is no part of it.
+    #[test]
+    fn a_thin_part_running_on_from_a_loads_end_extends_it() {
+        let sigma = 0.002;
+        let handle = |i: i32, j: i32| (6..14).contains(&i) && (18..21).contains(&j);
+        let extent = |h: &[f32], hm: &HeightMap| {
+            let seg = segment(hm, h, &load_params(sigma));
+            let oi = seg
+                .objects
+                .iter()
+                .position(|o| o.top_h > 0.025)
+                .expect("the handle is an object");
+            end_parts_extent(hm, &seg, oi).map(|(a, lo, hi)| {
+                // Ends in x, whichever way the axis points.
+                let (p, q) = (lo * a[0], hi * a[0]);
+                (p.min(q), p.max(q))
+            })
+        };
+        let (hm, mut h) = noisy_floor(sigma, 11);
+        raise(&mut h, 0.03, handle);
+        raise(&mut h, 0.011, |i, j| {
+            j == 19 && ((16..22).contains(&i) || (24..30).contains(&i))
+        });
+        let (lo, hi) = extent(&h, &hm).expect("the shaft extends the handle");
+        assert!(
+            (lo - 0.06).abs() < 0.011 && (hi - 0.30).abs() < 0.011,
+            "{lo:.3}..{hi:.3}"
+        );
+
+        let (hm, mut h) = noisy_floor(sigma, 11);
+        raise(&mut h, 0.03, handle);
+        raise(&mut h, 0.011, |i, j| j == 25 && (6..14).contains(&i));
+        assert_eq!(extent(&h, &hm), None, "a line beside the load");
+
+        let (hm, mut h) = noisy_floor(sigma, 11);
+        raise(&mut h, 0.03, handle);
+        raise(&mut h, 0.03, |i, j| (16..22).contains(&i) && j == 19);
+        assert_eq!(extent(&h, &hm), None, "a load as tall beyond its end");
     }
 
     /// Two loads side by side across a two-cell gap that noise bridges at
