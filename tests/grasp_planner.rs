@@ -1424,6 +1424,28 @@ fn a_screwdrivers_centre_is_estimated_over_its_shaft() {
     }
 }
 
+/// Calibration weights from the bench eval (seed 11, sensor depth) whose top
+/// grasp holds the body, a lower part the knob claimed as its shoulder: the
+/// body's own top layer is a ring whose far side the knob hides, and its
+/// middle lay 8–10 mm towards the camera, twice the pose rule's 10 % of the
+/// weight's 48 mm. The load's centre is the knob's, over the whole body.
+#[test]
+fn a_weight_gripped_by_its_body_is_centred_by_its_knob() {
+    use quaygrasp::eval::judge;
+    for k in [17, 26, 89] {
+        assert_bench_attempt_passes(11, k, "weight", |weight, top| {
+            let c = weight.pose.translation_vector();
+            let [x, y, _] = top.object_centre.expect("a load centre");
+            let off = (x - c.x).hypot(y - c.y);
+            assert!(
+                off <= judge::POSE_POSITION_SHARE * weight.size[0],
+                "attempt {k}: centre {off:.4} m off a {:.3} m weight",
+                weight.size[0]
+            );
+        });
+    }
+}
+
 /// Gears from the bench eval (seeds 11 and 13, sensor depth), 11 mm tall
 /// under σ of 2–4 mm: the outline's rim cells fall under the foreground
 /// threshold and the top measured 13–18 mm narrow, so the jaws closed on the

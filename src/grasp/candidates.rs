@@ -375,6 +375,8 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
         (footprint_centres(ctx), 0.0)
     };
     let mut out = Vec::new();
+    // Each object's load centre, once its pick is chosen.
+    let mut load_centres: Vec<Option<[f64; 3]>> = vec![None; objs.len()];
     for (oi, obj) in objs.iter().enumerate() {
         let Some(f) = &fits[oi] else {
             rejected.too_few_points += 1;
@@ -489,9 +491,39 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
                 None => load_centre(ctx, oi, g.position),
             });
         }
-        out.extend(best);
+        if let Some(g) = &best {
+            load_centres[oi] = g.object_centre;
+        }
+        out.extend(best.map(|g| (oi, g)));
     }
-    out
+    // A lower part of a load that its knob claimed (a calibration weight's
+    // body, `mark_shoulders`) is an object of its own too, and its pick may
+    // rank first; the load's centre is the knob's, over the whole body. The
+    // body's own top layer is a ring around the knob whose far side the knob
+    // hides, and its middle lay 8–10 mm towards the camera (bench seed 11).
+    let owner = shoulder_owners(objs, hm.len());
+    out.into_iter()
+        .map(|(oi, mut g)| {
+            let claimed = objs[oi].cells.first().map(|&c| owner[c as usize]);
+            if let Some(o) = claimed.filter(|&o| o != NONE && o as usize != oi) {
+                if let Some(c) = load_centres[o as usize] {
+                    g.object_centre = Some(c);
+                }
+            }
+            g
+        })
+        .collect()
+}
+
+/// Per cell, the shouldered object whose flank holds it ([`NONE`] elsewhere).
+fn shoulder_owners(objs: &[super::segment::Object], cells: usize) -> Vec<u32> {
+    let mut owner = vec![NONE; cells];
+    for (oi, o) in objs.iter().enumerate().filter(|(_, o)| o.shouldered) {
+        for &c in &o.flank {
+            owner[c as usize] = oi as u32;
+        }
+    }
+    owner
 }
 
 /// Most share of a load's rim on the image border for its footprint to be
