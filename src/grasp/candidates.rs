@@ -504,7 +504,9 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
     let owner = shoulder_owners(objs, hm.len());
     out.into_iter()
         .map(|(oi, mut g)| {
-            let claimed = objs[oi].cells.first().map(|&c| owner[c as usize]);
+            let claimed = owner
+                .as_ref()
+                .and_then(|owner| objs[oi].cells.first().map(|&c| owner[c as usize]));
             if let Some(o) = claimed.filter(|&o| o != NONE && o as usize != oi) {
                 if let Some(c) = load_centres[o as usize] {
                     g.object_centre = Some(c);
@@ -515,15 +517,19 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
         .collect()
 }
 
-/// Per cell, the shouldered object whose flank holds it ([`NONE`] elsewhere).
-fn shoulder_owners(objs: &[super::segment::Object], cells: usize) -> Vec<u32> {
+/// Per cell, the shouldered object whose flank holds it ([`NONE`] elsewhere);
+/// None when no object is shouldered (most frames).
+fn shoulder_owners(objs: &[super::segment::Object], cells: usize) -> Option<Vec<u32>> {
+    if !objs.iter().any(|o| o.shouldered) {
+        return None;
+    }
     let mut owner = vec![NONE; cells];
     for (oi, o) in objs.iter().enumerate().filter(|(_, o)| o.shouldered) {
         for &c in &o.flank {
             owner[c as usize] = oi as u32;
         }
     }
-    owner
+    Some(owner)
 }
 
 /// Most share of a load's rim on the image border for its footprint to be
