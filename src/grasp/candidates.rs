@@ -520,16 +520,9 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
 /// Per cell, the shouldered object whose flank holds it ([`NONE`] elsewhere);
 /// None when no object is shouldered (most frames).
 fn shoulder_owners(objs: &[super::segment::Object], cells: usize) -> Option<Vec<u32>> {
-    if !objs.iter().any(|o| o.shouldered) {
-        return None;
-    }
-    let mut owner = vec![NONE; cells];
-    for (oi, o) in objs.iter().enumerate().filter(|(_, o)| o.shouldered) {
-        for &c in &o.flank {
-            owner[c as usize] = oi as u32;
-        }
-    }
-    Some(owner)
+    objs.iter()
+        .any(|o| o.shouldered)
+        .then(|| super::segment::flank_owners(objs, cells, |o| o.shouldered))
 }
 
 /// Most share of a load's rim on the image border for its footprint to be
@@ -945,15 +938,15 @@ fn evaluate(
     // of 810 (seeds 11–16), rgbd 711 → 719, none lost; the hold unchanged.
     // The flanks are the object's own, not obstacles, in the sweeps: keeping
     // them as obstacles lost 3 + 3 attempts on hold seed 12.
+    let round_cap = round_width_cap(width, top_h, f, p.sigma);
+    // A knob's flank is its own body, round it on every side.
+    let flank_cap = if ctx.seg.objects[oi].shouldered {
+        round_cap
+    } else {
+        (1.5 * width).min(round_cap)
+    };
     let width = (full_extent + f.pixel_area.sqrt())
-        .clamp(
-            width,
-            match ctx.seg.objects[oi].shouldered {
-                // A knob's flank is its own body, round it on every side.
-                true => round_width_cap(width, top_h, f, p.sigma),
-                false => (1.5 * width).min(round_width_cap(width, top_h, f, p.sigma)),
-            },
-        )
+        .clamp(width, flank_cap)
         .min(g.max_opening);
     // A load only a few σ tall loses its outline's rim cells under the
     // foreground threshold (bench gears 11–17 mm tall under σ 2–4 mm

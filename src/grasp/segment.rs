@@ -767,12 +767,7 @@ fn peel(hm: &HeightMap, h: &[f32], p: &SegmentParams, seg: &mut Segmentation) {
 /// [`SHOULDER_CONTACT_SHARE`] of them touch such a step, and the load's centre
 /// lies under it ([`SHOULDER_CENTRE_SHARE`]).
 fn mark_shoulders(hm: &HeightMap, h: &[f32], p: &SegmentParams, seg: &mut Segmentation) {
-    let mut flank_of = vec![NONE; hm.len()];
-    for (oi, o) in seg.objects.iter().enumerate() {
-        for &c in &o.flank {
-            flank_of[c as usize] = oi as u32;
-        }
-    }
+    let flank_of = flank_owners(&seg.objects, hm.len(), |_| true);
     let mut shoulders: Vec<(usize, Vec<u32>)> = Vec::new();
     for (oi, o) in seg.objects.iter().enumerate() {
         let (mut rim, mut shouldered, mut contacts) = (0usize, 0usize, 0usize);
@@ -840,6 +835,22 @@ fn mark_shoulders(hm: &HeightMap, h: &[f32], p: &SegmentParams, seg: &mut Segmen
         o.flank.extend(cells);
         o.shouldered = true;
     }
+}
+
+/// Per cell, the object among those `keep` accepts whose flank holds it
+/// ([`NONE`] elsewhere; a later object wins a cell two flanks share).
+pub(crate) fn flank_owners(
+    objs: &[Object],
+    cells: usize,
+    keep: impl Fn(&Object) -> bool,
+) -> Vec<u32> {
+    let mut owner = vec![NONE; cells];
+    for (oi, o) in objs.iter().enumerate().filter(|(_, o)| keep(o)) {
+        for &c in &o.flank {
+            owner[c as usize] = oi as u32;
+        }
+    }
+    owner
 }
 
 /// Farthest a knob's centre may lie from its load's (knob and shoulder
