@@ -2285,3 +2285,31 @@ fn the_load_centre_of_a_handle_and_shaft_is_their_middle_on_predicted_heights() 
     let g = top_grasp(&measured);
     assert_eq!(g.object_centre, Some(g.position));
 }
+
+/// Heaps whose crest offers a bite estimated barely over half the grab's
+/// capacity (hold seeds 11, 26, 31 and 40, sensor depth): the estimate runs
+/// high, the crest's bite took under half, and a bite lower down estimated
+/// well over half takes it. The top bite is sure of its margin and passes
+/// the eval's judge.
+#[test]
+fn a_sure_bite_lower_down_beats_a_marginal_one_on_the_crest() {
+    use quaygrasp::eval::{attempt, judge};
+    for (seed, k) in [(11, 199), (26, 324), (31, 324), (40, 224)] {
+        let frame = attempt(Scenario::Hold, seed, k, true);
+        assert!(frame.scene.objects[0].heap.is_some());
+        let top = eval_top_grasp(&frame, None, true).expect("a bite");
+        assert_eq!(top.kind, GraspKind::Dig, "seed {seed}, attempt {k}");
+        assert!(
+            top.features.capacity_fill > 1.5,
+            "seed {seed}, attempt {k}: estimate {:.2} of half the capacity",
+            top.features.capacity_fill
+        );
+        let verdict = judge::judge(&frame.scene, &top);
+        assert!(
+            verdict.success(),
+            "seed {seed}, attempt {k}: {:?}, bite {:?}",
+            verdict.failed,
+            verdict.bite_m3
+        );
+    }
+}
