@@ -2313,3 +2313,41 @@ fn a_sure_bite_lower_down_beats_a_marginal_one_on_the_crest() {
         );
     }
 }
+
+/// A bite's estimate (`bite_volume_m3`, what the crane is told it will lift)
+/// against the eval judge's bite of the simulator's heap, over the digs of
+/// hold seeds 11–13 whose jaws are both in view (sensor depth): unbiased at
+/// the median, and within 10 % for most. Measured from the cells' raw tops
+/// (each the highest point binned, lifted by the noise) the median was 0.93.
+#[test]
+fn a_bite_seen_whole_is_estimated_within_ten_percent() {
+    use quaygrasp::eval::{attempt, judge};
+    let mut ratios = Vec::new();
+    for seed in 11..=13 {
+        for k in (24..375).step_by(25) {
+            let frame = attempt(Scenario::Hold, seed, k, true);
+            let Some(top) = eval_top_grasp(&frame, None, true) else {
+                continue;
+            };
+            if top.kind != GraspKind::Dig || top.features.edge_rim > 0.0 {
+                continue;
+            }
+            let estimate = top.bite_volume_m3.expect("a dig's estimate");
+            let judged = judge::judge(&frame.scene, &top).bite_m3.unwrap();
+            ratios.push(judged / estimate);
+        }
+    }
+    assert!(ratios.len() >= 20, "{} digs in view", ratios.len());
+    ratios.sort_by(f64::total_cmp);
+    let median = ratios[ratios.len() / 2];
+    let within = ratios.iter().filter(|r| (*r - 1.0).abs() <= 0.1).count();
+    assert!(
+        (0.95..=1.05).contains(&median),
+        "median {median:.3} of {ratios:.2?}"
+    );
+    assert!(
+        within * 10 >= ratios.len() * 8,
+        "{within} of {} within 10 %: {ratios:.2?}",
+        ratios.len()
+    );
+}

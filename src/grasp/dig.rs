@@ -34,6 +34,14 @@ use nalgebra::Point3;
 const DIG_YAWS: usize = 4;
 /// Smallest share of material among the seen cells of the landing window.
 const MIN_MATERIAL_SHARE: f64 = 0.7;
+/// How far, in the height map's noise σ, a cell's top stands above the
+/// material's surface: it is the highest of the points binned in the cell,
+/// which the noise (and the slope across the cell) lift. Bites are measured
+/// below the tops less this. On hold depth (seeds 11–40, the top bite of
+/// each dig in full view) the judge's bite was 0.93 of the estimate at the
+/// median and 0.84–1.00 from the 10th to the 90th percentile with the tops
+/// as they are; 0.99 and 0.93–1.05 with 2σ off them.
+const TOP_NOISE_SIGMAS: f64 = 2.0;
 
 /// A unit segment this uneven (share of its cells within a layer of its
 /// top) looks like a heap's flank seen in part. Unit loads' flat tops put
@@ -419,6 +427,7 @@ fn bite(
     let (mo, jw, jt, fd) = (g.max_opening, g.jaw_width, g.jaw_thickness, g.finger_depth);
     let pix = pixel_area(ctx.camera, [centre[0], centre[1], level]);
     let half_t = (jw / 2.0).max(hm.cell / 2.0);
+    let top_bias = TOP_NOISE_SIGMAS * p.sigma;
     let mut best: Option<Bite> = None;
     for k in 0..DIG_YAWS {
         let a = k as f64 * std::f64::consts::PI / DIG_YAWS as f64;
@@ -491,7 +500,7 @@ fn bite(
             n += 1;
             if hm.known(c) {
                 known += 1;
-                above += (hm.top[c] as f64 - z_tip).max(0.0);
+                above += (hm.top[c] as f64 - top_bias - z_tip).max(0.0);
             }
             measured += hm.measured[c] as u32;
         });

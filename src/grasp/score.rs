@@ -161,18 +161,21 @@ const SHORT_BITE_FACTOR: f64 = 0.3;
 
 /// The estimate over half the capacity at which a bite is taken to fill
 /// half a grab for certain; between 1 and this margin the confidence rises
-/// from [`SHORT_BITE_FACTOR`] to whole. Estimates run high: over every bite
-/// planned on hold depth (seeds 17-40) the judge's bite was 0.91 of the
-/// estimate at the median and 0.69 at the 10th percentile with both jaws in
-/// view, and spread wider with one out of view.
-const SURE_BITE_MARGIN: f64 = 1.6;
+/// from [`SHORT_BITE_FACTOR`] to whole. An estimate is only as good as what
+/// was seen: on hold depth (seeds 11–40, the top bite of each dig) the
+/// judge's bite was 0.93 of the estimate at the 10th percentile with both
+/// jaws in view, 0.81 over all, and a jaw out of view was the most of the
+/// misses (see `dig::TOP_NOISE_SIGMAS`).
+const SURE_BITE_MARGIN: f64 = 1.5;
 
 /// How much the bite surface's height within the reachable material counts:
 /// the highest material first, among bites equally sure to fill half a grab.
 /// At 0.7, with a bite's margin counting only below 1, the crest's bite
 /// barely over half the capacity outranked surer ones lower down: hold depth
 /// digs 407 of 450 (seeds 11-40) and 527 of 600 (41-80, held out), against
-/// 416 and 542 with this weight and [`SURE_BITE_MARGIN`].
+/// 416 and 542 with this weight and a margin of 1.6 on estimates from the
+/// cells' raw tops, and 415 and 542 with [`SURE_BITE_MARGIN`] on estimates
+/// below the tops' noise.
 const HEIGHT_RANK_WEIGHT: f64 = 0.15;
 
 /// Share of its confidence a bite keeps for its estimate's margin over half
@@ -288,8 +291,8 @@ mod tests {
 
     #[test]
     fn a_bite_barely_over_half_the_capacity_ranks_below_a_sure_one_lower_down() {
-        // Estimates run high, so 1.05 times half the capacity on the crest is
-        // less sure than 1.5 times it lower down.
+        // An estimate is uncertain, so 1.05 times half the capacity on the
+        // crest is less sure than 1.5 times it lower down.
         let mut crest = bite(1.0, 0.8, 0.0);
         let mut lower = bite(0.3, 1.0, 0.0);
         crest.capacity_fill = 1.05;
