@@ -1149,11 +1149,12 @@ fn a_jaw_goes_down_a_gap_narrower_than_the_full_clearance() {
 /// Plans the hold eval's attempt `k` of `seed` from its sensor depth through
 /// the service's pipeline (speckle fill included) and asserts that the top
 /// grasp passes the eval's judge; `expect` checks the scene is the one meant.
+/// Returns the top grasp.
 fn assert_eval_attempt_passes(
     seed: u64,
     k: usize,
     expect: impl Fn(&quaygrasp::sim::scene::SceneObject),
-) {
+) -> quaygrasp::grasp::Grasp {
     use quaygrasp::eval::{attempt, judge};
     let frame = attempt(Scenario::Hold, seed, k, true);
     expect(&frame.scene.objects[0]);
@@ -1162,10 +1163,12 @@ fn assert_eval_attempt_passes(
     let verdict = judge::judge(&frame.scene, &top);
     assert!(
         verdict.success(),
-        "seed {seed}, attempt {k}: {:?} (width {:.2})",
+        "seed {seed}, attempt {k}: {:?} (width {:.2}, bite {:?})",
         verdict.failed,
-        top.width
+        top.width,
+        verdict.bite_m3
     );
+    top
 }
 
 /// The top grasp the service plans for an eval frame from its sensor depth
@@ -2293,23 +2296,13 @@ fn the_load_centre_of_a_handle_and_shaft_is_their_middle_on_predicted_heights() 
 /// the eval's judge.
 #[test]
 fn a_sure_bite_lower_down_beats_a_marginal_one_on_the_crest() {
-    use quaygrasp::eval::{attempt, judge};
     for (seed, k) in [(11, 199), (26, 324), (31, 324), (40, 224)] {
-        let frame = attempt(Scenario::Hold, seed, k, true);
-        assert!(frame.scene.objects[0].heap.is_some());
-        let top = eval_top_grasp(&frame, None, true).expect("a bite");
+        let top = assert_eval_attempt_passes(seed, k, |o| assert!(o.heap.is_some()));
         assert_eq!(top.kind, GraspKind::Dig, "seed {seed}, attempt {k}");
         assert!(
             top.features.capacity_fill > 1.5,
             "seed {seed}, attempt {k}: estimate {:.2} of half the capacity",
             top.features.capacity_fill
-        );
-        let verdict = judge::judge(&frame.scene, &top);
-        assert!(
-            verdict.success(),
-            "seed {seed}, attempt {k}: {:?}, bite {:?}",
-            verdict.failed,
-            verdict.bite_m3
         );
     }
 }
