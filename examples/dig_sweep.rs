@@ -1,35 +1,28 @@
 //! The hold protocol's digs over many seeds, from sensor depth, without the
-//! rest of the eval: every bulk attempt (24 mod 25 of the 375) of each test
+//! rest of the eval: every bulk attempt (the protocol's bulk cell) of each test
 //! split, planned through the service's pipeline and judged by the eval's
 //! judge. Prints the digs that pass per seed and in all, and how the top
 //! bite's estimate compares with the judge's bite where both jaws are in view.
 //!
 //! cargo run --release --example dig_sweep -- 11 80
 
-use quaygrasp::eval::{attempt, judge, request, Mode};
+use quaygrasp::eval::{attempt, judge, protocol, request, Mode};
 use quaygrasp::grasp::GraspKind;
 use quaygrasp::service::{reconstruct_and_plan, request::validate};
 use quaygrasp::sim::Scenario;
 use rayon::prelude::*;
 
-/// Attempts of a hold test split, and the first bulk one (the protocol's
-/// 25 cells per round, bulk last).
+/// Attempts of a hold test split (`quaygrasp eval --scenes 375`).
 const SCENES: usize = 375;
-const FIRST_BULK: usize = 24;
-const CELLS: usize = 25;
 
 /// One dig attempt: whether it passed, and judged / estimated bite where the
 /// top bite's jaws are both in view.
 fn dig(seed: u64, k: usize) -> (bool, Option<f64>) {
     let frame = attempt(Scenario::Hold, seed, k, true);
-    let decoded = match validate(request(&frame, Mode::Depth), &Default::default(), 5) {
-        Ok(d) => d,
-        Err(e) => panic!("seed {seed}, attempt {k}: {e}"),
-    };
-    let planned = match reconstruct_and_plan(decoded, None) {
-        Ok(p) => p,
-        Err(e) => panic!("seed {seed}, attempt {k}: {e}"),
-    };
+    let fail = |e: &dyn std::fmt::Display| -> ! { panic!("seed {seed}, attempt {k}: {e}") };
+    let decoded =
+        validate(request(&frame, Mode::Depth), &Default::default(), 5).unwrap_or_else(|e| fail(&e));
+    let planned = reconstruct_and_plan(decoded, None).unwrap_or_else(|e| fail(&e));
     let Some(top) = planned.grasps.first() else {
         return (false, None);
     };
@@ -55,8 +48,12 @@ fn main() {
             std::process::exit(2);
         }
     };
+    let cells = protocol(Scenario::Hold, true);
+    let bulk: Vec<usize> = (0..SCENES)
+        .filter(|k| cells[k % cells.len()].class == "bulk")
+        .collect();
     let jobs: Vec<(u64, usize)> = (first..=last)
-        .flat_map(|s| (FIRST_BULK..SCENES).step_by(CELLS).map(move |k| (s, k)))
+        .flat_map(|s| bulk.iter().map(move |&k| (s, k)))
         .collect();
     let results: Vec<(u64, bool, Option<f64>)> = jobs
         .par_iter()

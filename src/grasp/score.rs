@@ -299,7 +299,7 @@ mod tests {
         lower.capacity_fill = 1.5;
         assert!(dig_confidence(&lower) > dig_confidence(&crest));
         // The margin rises steadily up to a sure bite, and no further.
-        let at = |m: f64| bite_margin_factor(m);
+        let at = bite_margin_factor;
         assert_eq!(at(0.5), SHORT_BITE_FACTOR);
         assert_eq!(at(1.0), SHORT_BITE_FACTOR);
         assert!(at(1.0) < at(1.3) && at(1.3) < at(SURE_BITE_MARGIN));
