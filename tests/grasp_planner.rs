@@ -2289,6 +2289,41 @@ fn the_load_centre_of_a_handle_and_shaft_is_their_middle_on_predicted_heights() 
     assert_eq!(g.object_centre, Some(g.position));
 }
 
+/// A prediction blurs a load's heights, and its top layer is one part of the
+/// load: here a block whose top the prediction slopes by 1 cm from end to
+/// end. On predicted heights the jaws go to the footprint's centroid,
+/// the middle of the block, within the judge's stable region (a fifth of its
+/// length); centred on the top layer they landed on the left half. With
+/// measured heights the top layer is the load's top face, and the jaws keep
+/// to it.
+#[test]
+fn on_predicted_heights_the_jaws_centre_on_the_whole_footprint_not_its_top_layer() {
+    let cam = nadir_camera(0.0, 0.0, 0.8, 300.0);
+    // 0.1 × 0.04 m, its top falling from 3 cm at the left end to 2 cm at the right.
+    let depth = render_surface(&cam, 0.8, |x, y| {
+        if x.abs() <= 0.05 && y.abs() <= 0.02 {
+            0.025 - 0.1 * x
+        } else {
+            0.0
+        }
+    });
+    let bench = bench_gripper(0.025);
+    let predicted = plan_depth(&depth, &cam, &bench, None, 0.0, true);
+    let g = top_grasp(&predicted);
+    assert!(
+        g.position[0].abs() < 0.2 * 0.1 && g.position[1].abs() < 0.2 * 0.04,
+        "jaws at the block's middle: {:?}",
+        g.position
+    );
+    let measured = plan_simple(&depth, &cam, &bench, None, 0.0);
+    let g = top_grasp(&measured);
+    assert!(
+        g.position[0] < -0.01,
+        "jaws on the top face: {:?}",
+        g.position
+    );
+}
+
 /// Heaps whose crest offers a bite estimated barely over half the grab's
 /// capacity (hold seeds 11, 26, 31 and 40, sensor depth): the estimate runs
 /// high, the crest's bite took under half, and a bite lower down estimated

@@ -446,7 +446,21 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
                     } else {
                         0.0
                     };
-                    (e, full, [mid, along], shape)
+                    // On predicted heights the top layer is one part of the
+                    // load (see [`footprint_centres`]); the jaws go to its
+                    // footprint's centroid. Bench rgb seeds 11–16: 487 → 591
+                    // of 810; hold rgb 695 → 779 of 2250.
+                    let centre = match centres[oi] {
+                        Some(fp) => {
+                            let [dx, dy] = [
+                                fp.area_centroid[0] - f.centroid[0],
+                                fp.area_centroid[1] - f.centroid[1],
+                            ];
+                            [dx * d[0] + dy * d[1], -dx * d[1] + dy * d[0]]
+                        }
+                        None => [mid, along],
+                    };
+                    (e, full, centre, shape)
                 }
             };
             if let Some(g) = evaluate(
@@ -486,7 +500,7 @@ pub(crate) fn picks(ctx: &Context, rejected: &mut RejectCounts) -> Vec<Grasp> {
             }
         }
         if let Some(g) = &mut best {
-            g.object_centre = Some(match centres[oi] {
+            g.object_centre = Some(match centres[oi].map(|fp| fp.middle) {
                 Some([x, y]) => [x, y, ctx.floor.z_at(x, y) + obj.top_h as f64],
                 None => load_centre(ctx, oi, g.position),
             });
@@ -709,23 +723,45 @@ fn trimmed_mid(pts: &[[f64; 2]], dir: [f64; 2], scratch: &mut Vec<f64>) -> f64 {
     0.5 * (scratch[cut] + scratch[scratch.len() - 1 - cut])
 }
 
-/// Per object, the middle of its whole footprint (the points of its top layer
-/// and flank cells) along and across the footprint's principal axes: the
-/// load's centre where heights are predicted.
+/// A load's centre from its whole footprint (its top layer and flank cells),
+/// where heights are predicted.
+#[derive(Debug, Clone, Copy)]
+struct Footprint {
+    /// Middle of the footprint's points along and across its principal axes:
+    /// the load's geometric centre, which pose accuracy asks for.
+    middle: [f64; 2],
+    /// Centroid of the footprint's cells: where the jaws go. A load's
+    /// wide part weighs in by its area (a screwdriver's handle against its
+    /// shaft), as its mass does; on a load of one width it is the middle.
+    area_centroid: [f64; 2],
+}
+
+/// Per object, its [`Footprint`] centres: the load's centre where heights are
+/// predicted.
 ///
-/// The jaws centre on the top layer, where the load is tallest. A
-/// prediction's heights within a load are blurred, so its top layer is one
-/// part of the load (a screwdriver's handle, one side of a lying bottle), not
-/// the middle of it, while the colour refinement outlines the load's
-/// footprint whole. Measured heights show the top face, which an oblique view
-/// sees whole; the footprint there also holds the near side's wall and not
-/// the far one's, so with a sensor the jaws' centre is the load's.
-fn footprint_centres(ctx: &Context) -> Vec<Option<[f64; 2]>> {
+/// With measured heights the jaws centre on the top layer, where the load is
+/// tallest. A prediction's heights within a load are blurred, so its top
+/// layer is one part of the load (one end of a box the prediction slopes, one
+/// side of a lying bottle), not the middle of it, while the colour refinement
+/// outlines the load's footprint whole; there the jaws go to the footprint's
+/// centroid. Bench rgb seeds 11–16 (810 attempts): 487 on the top layer, 514
+/// on the footprint's middle, 591 on its centroid (590 weighting each cell by
+/// its predicted height); the middle is the better pose, 75.7 % against
+/// 68.8 %. Measured heights show the top face, which an oblique view sees
+/// whole; the footprint there also holds the near side's wall and not the
+/// far one's, so with a sensor the jaws' centre is the load's.
+fn footprint_centres(ctx: &Context) -> Vec<Option<Footprint>> {
     let objs = &ctx.seg.objects;
     let mut owner = vec![NONE; ctx.hm.top.len()];
+    // Per object, Σx, Σy and the count of its cells.
+    let mut area = vec![[0.0f64; 3]; objs.len()];
     for (oi, o) in objs.iter().enumerate() {
         for &c in o.cells.iter().chain(&o.flank) {
             owner[c as usize] = oi as u32;
+            let (x, y) = ctx.hm.centre(c as usize);
+            area[oi][0] += x;
+            area[oi][1] += y;
+            area[oi][2] += 1.0;
         }
     }
     let mut pts: Vec<Vec<[f64; 2]>> = vec![Vec::new(); objs.len()];
@@ -736,14 +772,18 @@ fn footprint_centres(ctx: &Context) -> Vec<Option<[f64; 2]>> {
     }
     let mut scratch = Vec::new();
     pts.iter()
-        .map(|p| {
+        .zip(&area)
+        .map(|(p, a)| {
             let axes = super::fit::pca_xy(p)?;
             let major = trimmed_mid(p, axes.major, &mut scratch);
             let minor = trimmed_mid(p, axes.minor, &mut scratch);
-            Some([
-                major * axes.major[0] + minor * axes.minor[0],
-                major * axes.major[1] + minor * axes.minor[1],
-            ])
+            Some(Footprint {
+                middle: [
+                    major * axes.major[0] + minor * axes.minor[0],
+                    major * axes.major[1] + minor * axes.minor[1],
+                ],
+                area_centroid: [a[0] / a[2], a[1] / a[2]],
+            })
         })
         .collect()
 }
