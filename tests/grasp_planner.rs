@@ -2324,6 +2324,31 @@ fn on_predicted_heights_the_jaws_centre_on_the_whole_footprint_not_its_top_layer
     );
 }
 
+/// A block a little wider than the gripper opens (88 mm against 85 mm): on
+/// measured heights it is too wide, and the plan has no grasp; on
+/// predicted heights, whose outlines run wide, the last resort tries it at the
+/// full opening, with the lower confidence a grasp at the full opening gets.
+#[test]
+fn a_predicted_load_a_little_wider_than_the_opening_is_tried_at_the_full_opening() {
+    let cam = nadir_camera(0.0, 0.0, 0.8, 300.0);
+    let block = SynthBox {
+        c: [0.0, 0.0],
+        half: [0.09, 0.044],
+        yaw: 0.0,
+        height: 0.03,
+    };
+    let depth = render_boxes(&cam, &[block]);
+    let bench = bench_gripper(0.025);
+    let measured = plan_simple(&depth, &cam, &bench, None, 0.0);
+    assert!(measured.grasps.is_empty(), "{:?}", measured.grasps);
+    assert!(measured.diagnostics.rejected.too_wide > 0);
+    let predicted = plan_depth(&depth, &cam, &bench, None, 0.0, true);
+    assert!(predicted.diagnostics.last_resort);
+    let g = top_grasp(&predicted);
+    assert!((g.width - bench.max_opening).abs() < 1e-9, "{}", g.width);
+    assert!(g.confidence < 0.75, "{}", g.confidence);
+}
+
 /// Heaps whose crest offers a bite estimated barely over half the grab's
 /// capacity (hold seeds 11, 26, 31 and 40, sensor depth): the estimate runs
 /// high, the crest's bite took under half, and a bite lower down estimated

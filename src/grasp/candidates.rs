@@ -74,6 +74,17 @@ const NEIGHBOUR_SIGMAS: f64 = 6.0;
 /// noise sigmas: about the bias of an upper quantile of per-cell maxima.
 const MAX_TOP_CORRECTION_SIGMAS: f64 = 3.0;
 
+/// Share by which a load on predicted heights may measure wider than the
+/// gripper opens and still be tried at the full opening in the last resort.
+/// The refinement lowers a shaded top below its true height, so the top face
+/// stands further out along its rays than it is, and the colour outline has a
+/// ragged rim: a 53 mm box measured 83 mm across (bench seed 11, attempt 21),
+/// and 49 of 810 bench rgb attempts (seeds 11–16) had no grasp at all, each
+/// load's every yaw too wide or on a corner. Shares 0, 0.05, 0.1, 0.2, 0.3,
+/// 0.5: 591, 603, 612, 617, 618, 620 successes of 810 (no grasp 49 → 20 at
+/// 0.2); hold rgb 779 of 2250 at 0 and 0.2.
+const PREDICTED_WIDTH_SLACK: f64 = 0.2;
+
 /// Largest width excess over a neighbouring yaw for jaws still taken to meet
 /// faces: above it they close on corners and twist the load as they close.
 /// Round loads (a drum on end) measure within noise of equal at every yaw.
@@ -965,10 +976,17 @@ fn evaluate(
         return None;
     }
     let width = e[1] - e[0] + f.pixel_area.sqrt();
-    if width > g.max_opening {
+    // A prediction's outline runs wide (see [`PREDICTED_WIDTH_SLACK`]): in the
+    // last resort, a load measured a little wider than the gripper opens is
+    // tried at the full opening, its confidence lowered by the width's factor.
+    let within_slack = p.last_resort
+        && !p.measured_heights
+        && width <= g.max_opening * (1.0 + PREDICTED_WIDTH_SLACK);
+    if width > g.max_opening && !within_slack {
         rejected.too_wide += 1;
         return None;
     }
+    let width = width.min(g.max_opening);
     // A round load is widest below its top layer, on its flanks (a lying
     // coil's chord at the finger depth is short of its diameter): the jaws
     // open past the flanks too, by at most half the top's width again (a
