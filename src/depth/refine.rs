@@ -104,11 +104,17 @@ const MODEL_SAMPLES: usize = 8000;
 /// Spreads are floored: a flat synthetic colour would have none.
 const MIN_SPREAD: f32 = 1e-3;
 /// An object is given at least this height, as a share of the camera's height
-/// (12–30 mm on the bench): the network barely lifts a nut or a drill bit, and
-/// the jaws stop on the plane anyway, so a low guess costs little. Bench rgb
-/// successes of 135 (seed 11) for 0.01, 0.015, 0.025, 0.035, 0.05: 54, 64, 68,
-/// 64, 49 (higher guesses hold the fingertips above low objects).
-pub const MIN_OBJECT_HEIGHT: f32 = 0.025;
+/// (7–18 mm on the bench): the network barely lifts a nut or a drill bit, and
+/// the jaws stop on the plane anyway, so a low guess costs little, while a
+/// high one holds the fingertips above low objects and pushes their points
+/// towards the camera along the rays, off the middle of a 10 mm drill bit.
+/// Bench rgb successes of 135 (seed 11) with the jaws on the top layer, for
+/// 0.01, 0.015, 0.025, 0.035, 0.05: 54, 64, 68, 64, 49. With the jaws on the
+/// footprint's centroid (the thirtieth pass), of 810 (seeds 11–16) for 0.005,
+/// 0.01, 0.0125, 0.015, 0.02, 0.025, 0.03: 487, 614, 631, 636, 631, 617, 603
+/// (drill bits 58 → 71 of 90 from 0.025 to 0.015); hold rgb of 2250 at 0.025
+/// and 0.015: 779 and 791.
+pub const MIN_OBJECT_HEIGHT: f32 = 0.015;
 /// Colour components smaller than this many pixels (per 320×240) are noise.
 const MIN_COMPONENT_PIXELS: f64 = 6.0;
 /// The height of a colour component: this quantile of the prediction in it.
