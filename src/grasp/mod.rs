@@ -629,8 +629,11 @@ pub(crate) fn top_down_grasp(
 /// 101, 97; 94, 100; 85, 98 without, 109, 100; 105, 96; 96, 105 with 1.5
 /// (seed 11: 1.3 → 105, 99; 1.7 → 110, 97; 2.0 → 102, 86). On the bench the
 /// refinement's tops from the image fare worse moved (seed 11: 74, 76 → 68,
-/// 64), so a view without a workspace keeps its positions.
-pub const PREDICTED_HEIGHT_LIFT: f64 = 1.5;
+/// 64), so a view without a workspace keeps its positions. Re-swept in the
+/// thirtieth pass, with the jaws on the footprint's centroid and the lower
+/// least object height (src/depth/refine.rs), over seeds 11–16 (2250 test
+/// attempts) for 1.0, 1.15, 1.3, 1.5, 1.7: 728, 766, 801, 791, 779.
+pub const PREDICTED_HEIGHT_LIFT: f64 = 1.3;
 
 /// Moves `pick` (and its load's centre) along the camera ray through its top
 /// (its height above `floor`) to `lift` times that height above the floor;
