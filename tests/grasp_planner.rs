@@ -2240,15 +2240,17 @@ fn a_predictions_pick_in_a_hold_moves_up_its_ray_towards_the_loads_true_top() {
         g.position[0]
     };
     // Without a workspace (the bench's case) the pick stays where the
-    // prediction put it; in a hold it moves up the ray to 1.5 × the height.
+    // prediction put it; in a hold it moves up the ray to
+    // PREDICTED_HEIGHT_LIFT (1.3) × the height.
     let (kept, moved) = (pick_x(None), pick_x(Some(&ws)));
     assert!((kept - 4.133).abs() < 0.03, "kept at {kept}");
-    let expected = 4.133 * (16.0 - 0.75) / (16.0 - 0.5);
+    let lifted = quaygrasp::grasp::PREDICTED_HEIGHT_LIFT * 0.5;
+    let expected = 4.133 * (16.0 - lifted) / (16.0 - 0.5);
     assert!(
         (moved - expected).abs() < 0.03,
         "moved to {moved}, expected {expected}"
     );
-    assert!((moved - 4.0).abs() < 0.6 * (kept - 4.0).abs());
+    assert!((moved - 4.0).abs() < 0.8 * (kept - 4.0).abs());
 }
 
 /// A screwdriver as the colour refinement of a prediction gives it
