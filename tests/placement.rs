@@ -106,7 +106,8 @@ async fn rgb_and_sensor_fused_through_the_service() {
 }
 
 /// The issue's RGB-only bar (>= 80 %). With depth model 2.1 (hold AbsRel 0.043,
-/// model/MODEL_CARD.md) it reaches 58.3 % here (56.2 % before the thirtieth pass's
+/// model/MODEL_CARD.md) it reaches 62.5 % here (58.3 % before the thirty-first pass
+/// refined views whose tank top the loads crowd, 56.2 % before the thirtieth pass's
 /// least object height in the refinement, 54.2 % with the twenty-ninth pass's dig
 /// margin alone, 47.9 % before it; the same with the twenty-second pass's
 /// heights from shading; 50.0 % before the ninth pass outlined
@@ -127,7 +128,7 @@ async fn rgb_and_sensor_fused_through_the_service() {
 /// heap. It stays a real, runnable check
 /// (`cargo test --test placement -- --ignored`) rather than a weakened assertion.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-#[ignore = "RGB-only placement is 58.3 % < 80 % (issue 4)"]
+#[ignore = "RGB-only placement is 62.5 % < 80 % (issue 4)"]
 async fn rgb_only_through_the_service() {
     let rate = placement_rate(true, false, "rgb").await;
     assert!(rate >= 0.80, "{rate:.3}");

@@ -72,8 +72,15 @@ const ON_PLANE: f32 = 0.01;
 /// on-plane tolerance, hold rgb successes of 375 (seed 11, before the snap limit):
 /// 0.3 % and 0.5 → 66, 1 % and 0.5 → 74, 0.3 % and 0.3 → 83, 1 % and 0.3 → 91
 /// (seed 12: 65 → 75); the bench, mostly table, is unchanged (69 and 69 of
-/// 135; seed 12: 70 and 69).
-pub const MIN_PLANE_SHARE: f64 = 0.3;
+/// 135; seed 12: 70 and 69). Re-swept in the thirty-first pass, when the
+/// planner had long learnt to read refined views: of the first 120 hold rgb
+/// attempts of seed 11, the 20 views left unrefined at 0.3 (loads crowding the
+/// tank top) succeeded 2 times, the refined ones 49 of 100. Hold rgb
+/// successes of 2250 (seeds 11–16, test splits) for 0.3, 0.15, 0.08, 0.05 and
+/// 0.02: 801, 823, 830, 833, 835 (drums 91 → 106 of 270 at 0.05). A few
+/// thousand plane pixels are plenty for the colour model's medians; with
+/// none (a heap filling the view) there is no model, so a floor stays.
+pub const MIN_PLANE_SHARE: f64 = 0.05;
 /// Robust spreads beyond which a colour is not the plane's. Swept on the bench
 /// test split (seed 3000): 4 → pixel precision 0.70, recall 0.83; 8 → 0.85,
 /// 0.75; 12 → 0.91, 0.69.
@@ -778,6 +785,33 @@ mod tests {
             refine_on_plane(&image((0, 0, 0)), &mut short, &cam, PLANE_Z, true),
             None
         );
+    }
+
+    /// Loads crowding a hold's tank top leave a small share of it in view:
+    /// the view is still refined (see [`MIN_PLANE_SHARE`]).
+    #[test]
+    fn a_tank_top_crowded_by_loads_is_still_refined() {
+        let cam = camera();
+        // Loads crowding the tank top, which the prediction shows on a tenth
+        // of the view only: still refined (a load, its blurred skirt on the plane).
+        let square = (60, 60, 150);
+        let plane = plane_depth(&cam, 1.0);
+        let mut crowded: Vec<f32> = (0..320 * 240)
+            .map(|k| {
+                if k / 320 < 24 {
+                    plane[k]
+                } else {
+                    0.95 * plane[k]
+                }
+            })
+            .collect();
+        let r = refine_on_plane(&image(square), &mut crowded, &cam, PLANE_Z, true)
+            .expect("a tenth of the view on the plane is enough for its colour");
+        assert!(r.plane_share < 0.11, "{r:?}");
+        assert_eq!(r.colour_objects, 1, "{r:?}");
+        for k in 0..crowded.len() {
+            assert_eq!(crowded[k] < plane[k], on(square, k), "pixel {k}");
+        }
     }
 
     /// The test camera's view of a box `height` tall on the plane over world
