@@ -65,9 +65,20 @@ use image::RgbImage;
 use crate::camera::CameraModel;
 
 /// A pixel is predicted on the plane when it stands less than this share of
-/// the camera's height above it (7 mm at 0.7 m, 0.2 m at 20 m): the
-/// prediction's tank top is rarely within 0.3 %.
+/// the camera's height above it (7 mm at 0.7 m): on a bench. The same share
+/// marks a pixel the prediction lifts (the lifted-colour rule). Bench rgb
+/// successes of 810 (seeds 11–16, test splits) for 0.0025, 0.004, 0.006 and
+/// 0.01: 632, 641, 638, 636.
 const ON_PLANE: f32 = 0.01;
+/// The same in a hold (5 cm at 20 m). Sacks stand 0.15–0.25 m, 1 % of a crane
+/// camera's height, and the prediction lifts low loads by less than their
+/// height, so at the bench's 1 % their pixels counted as tank top: they widened
+/// its colour model and were never lifted for [`LIFTED_COLOUR_SIGMAS`]. The
+/// tank top itself, predicted against the hold's structure prior, mostly stays
+/// within this. Hold rgb successes of 2250 (seeds 11–16, test splits; with
+/// [`MIN_PLANE_SHARE`] at 0.05) for 0.0015, 0.002, 0.0025, 0.003, 0.004, 0.006
+/// and 0.01: 908, 916, 914, 900, 886, 881, 833; 0.02: 748.
+const HOLD_ON_PLANE: f32 = 0.0025;
 /// The colour model needs the plane to cover this share of the view. With the
 /// on-plane tolerance, hold rgb successes of 375 (seed 11, before the snap limit):
 /// 0.3 % and 0.5 → 66, 1 % and 0.5 → 74, 0.3 % and 0.3 → 83, 1 % and 0.3 → 91
@@ -86,7 +97,7 @@ pub const MIN_PLANE_SHARE: f64 = 0.05;
 /// 0.75; 12 → 0.91, 0.69.
 pub const COLOUR_SIGMAS: f32 = 8.0;
 /// Robust spreads beyond which the colour of a pixel the prediction lifts off
-/// the plane (by at least the on-plane tolerance, 1 % of the camera's height)
+/// the plane (by at least the on-plane tolerance, [`ON_PLANE`] or [`HOLD_ON_PLANE`])
 /// is not the plane's; brighter, or darker where loads may be (a hold: see
 /// `dark_loads` in [`refine_on_plane`]; on a bench a darker one is shadow).
 /// Successes of 135 bench and 375 hold rgb attempts, with the quantisation
@@ -193,7 +204,9 @@ pub struct Refinement {
 /// centred off its middle). Bench rgb successes of 135 with shadows taken
 /// for table, seeds 11, 12, 13 (test, calibration split): 74, 75; 76, 80;
 /// 80, 89 against 74, 76; 73, 70; 78, 83. Hold rgb, seeds 11 and 12: 97,
-/// 109; 103, 99 against 109, 101; 105, 97, so a hold keeps them.
+/// 109; 103, 99 against 109, 101; 105, 97, so a hold keeps them. The flag
+/// (true: a hold) also picks the on-plane tolerance, [`HOLD_ON_PLANE`] or
+/// [`ON_PLANE`].
 pub fn refine_on_plane(
     rgb: &RgbImage,
     depth: &mut [f32],
@@ -223,7 +236,9 @@ pub fn refine_on_plane(
         })
         .collect();
     let seen = rise.iter().filter(|r| !r.is_nan()).count();
-    let on_plane: Vec<bool> = rise.iter().map(|&r| r.abs() < ON_PLANE).collect();
+    // `dark_loads` is the hold.
+    let on_plane_share = if dark_loads { HOLD_ON_PLANE } else { ON_PLANE };
+    let on_plane: Vec<bool> = rise.iter().map(|&r| r.abs() < on_plane_share).collect();
     let plane_share = on_plane.iter().filter(|&&b| b).count() as f64 / seen.max(1) as f64;
     if plane_share < MIN_PLANE_SHARE {
         return None;
@@ -232,7 +247,7 @@ pub fn refine_on_plane(
     let object: Vec<bool> = rgb
         .pixels()
         .zip(&rise)
-        .map(|(px, &r)| !r.is_nan() && colour.is_object(px.0, r >= ON_PLANE, dark_loads))
+        .map(|(px, &r)| !r.is_nan() && colour.is_object(px.0, r >= on_plane_share, dark_loads))
         .collect();
     let min_pixels = (MIN_COMPONENT_PIXELS * (w * h) as f64 / (320.0 * 240.0)).max(1.0) as usize;
     let mut objects = super::components4(&object, w, h);
@@ -687,6 +702,33 @@ mod tests {
         let raised = (0..depth.len()).filter(|&k| depth[k] < plane[k]);
         assert!(raised.clone().count() > 1000);
         assert!(raised.into_iter().all(|k| on(square, k)));
+    }
+
+    /// A low load in a hold, which the prediction lifts by less than 1 % of the
+    /// camera's height (a sack from 20 m), and whose colour is near the tank
+    /// top's: the lift confirms it there, while on a bench that lift is the
+    /// prediction's ripple on the table.
+    #[test]
+    fn a_slight_lift_confirms_a_weak_colour_in_a_hold_but_not_on_a_bench() {
+        let cam = camera();
+        let square = (200, 100, 40);
+        let rgb = image_with(square, [60, 119, 160]);
+        let plane = plane_depth(&cam, 1.0);
+        let lift = 0.006;
+        assert!(HOLD_ON_PLANE < lift && lift < ON_PLANE);
+        for (hold, objects) in [(true, 1), (false, 0)] {
+            let mut depth: Vec<f32> = (0..320 * 240)
+                .map(|k| {
+                    if on(square, k) {
+                        plane[k] * (1.0 - lift)
+                    } else {
+                        plane[k]
+                    }
+                })
+                .collect();
+            let r = refine_on_plane(&rgb, &mut depth, &cam, PLANE_Z, hold).unwrap();
+            assert_eq!(r.colour_objects, objects, "hold {hold}: {r:?}");
+        }
     }
 
     /// A shadow (the table's colour at half the light) that the prediction's
