@@ -242,8 +242,8 @@ pub fn refine_on_plane(
         .collect();
     let seen = rise.iter().filter(|r| !r.is_nan()).count();
     // `dark_loads` is the hold.
-    let on_plane_share = if dark_loads { HOLD_ON_PLANE } else { ON_PLANE };
-    let on_plane: Vec<bool> = rise.iter().map(|&r| r.abs() < on_plane_share).collect();
+    let on_plane_tolerance = if dark_loads { HOLD_ON_PLANE } else { ON_PLANE };
+    let on_plane: Vec<bool> = rise.iter().map(|&r| r.abs() < on_plane_tolerance).collect();
     let plane_share = on_plane.iter().filter(|&&b| b).count() as f64 / seen.max(1) as f64;
     if plane_share < MIN_PLANE_SHARE {
         return None;
@@ -252,7 +252,7 @@ pub fn refine_on_plane(
     let object: Vec<bool> = rgb
         .pixels()
         .zip(&rise)
-        .map(|(px, &r)| !r.is_nan() && colour.is_object(px.0, r >= on_plane_share, dark_loads))
+        .map(|(px, &r)| !r.is_nan() && colour.is_object(px.0, r >= on_plane_tolerance, dark_loads))
         .collect();
     let min_pixels = (MIN_COMPONENT_PIXELS * (w * h) as f64 / (320.0 * 240.0)).max(1.0) as usize;
     let mut objects = super::components4(&object, w, h);
@@ -857,8 +857,7 @@ mod tests {
     #[test]
     fn a_tank_top_crowded_by_loads_is_still_refined() {
         let cam = camera();
-        // Loads crowding the tank top, which the prediction shows on a tenth
-        // of the view only: still refined (a load, its blurred skirt on the plane).
+        // A tenth of the view on the plane; a load and its blurred skirt on the rest.
         let square = (60, 60, 150);
         let plane = plane_depth(&cam, 1.0);
         let mut crowded: Vec<f32> = (0..320 * 240)
