@@ -19,6 +19,8 @@
 //!    it stayed below eight; unseen by colour, the load was put on the plane.
 //!    The chromaticity's spread includes the 8-bit quantisation's, which is
 //!    large in dark pixels (a dim hold's texture cells came out as objects).
+//!    In a hold, tank-top-coloured pixels that one object's pixels enclose
+//!    join it ([`MAX_ENCLOSED_SHARE`]: a rusty coil seen by its rim's shading).
 //! 3. Each object component is given a flat top. Only its top face keeps
 //!    that height: a side face's pixels, placed at the top's height, would lie
 //!    beside the top over plane the camera sees (see [`View::top_face`]). The
@@ -138,6 +140,16 @@ const MIN_SPREAD: f32 = 1e-3;
 /// (drill bits 58 → 71 of 90 from 0.025 to 0.015); hold rgb of 2250 at 0.025
 /// and 0.015: 779 and 791.
 pub const MIN_OBJECT_HEIGHT: f32 = 0.015;
+/// In a hold, a stretch of tank-top colour enclosed by one object's pixels, up
+/// to this share of the view, is that object: a rusty coil or a pipe bundle
+/// the tank top's colour shows only by its rim's shading and the dark gaps
+/// between its pipes, so its colour component was a thin outline whose top
+/// the planner could not grip. Hold rgb successes of 2250 (seeds 11–16, test
+/// splits) for no filling and shares 0.005, 0.02, 0.05 and 0.2: 933, 943,
+/// 942, 942, 942; closing the outline first (one pixel's dilation and
+/// erosion) merged touching loads: 904. On a bench it costs (bench rgb of 810:
+/// 636 → 630), so only a hold fills.
+const MAX_ENCLOSED_SHARE: f64 = 0.02;
 /// Colour components smaller than this many pixels (per 320×240) are noise.
 const MIN_COMPONENT_PIXELS: f64 = 6.0;
 /// The height of a colour component: this quantile of the prediction in it.
@@ -254,6 +266,17 @@ pub fn refine_on_plane(
         .zip(&rise)
         .map(|(px, &r)| !r.is_nan() && colour.is_object(px.0, r >= on_plane_tolerance, dark_loads))
         .collect();
+    let object = if dark_loads {
+        fill_enclosed(
+            object,
+            &rise,
+            w,
+            h,
+            (MAX_ENCLOSED_SHARE * (w * h) as f64) as usize,
+        )
+    } else {
+        object
+    };
     let min_pixels = (MIN_COMPONENT_PIXELS * (w * h) as f64 / (320.0 * 240.0)).max(1.0) as usize;
     let mut objects = super::components4(&object, w, h);
     objects.retain(|c| c.len() >= min_pixels);
@@ -333,6 +356,34 @@ pub fn refine_on_plane(
     }
     depth.copy_from_slice(&out);
     Some(report)
+}
+
+/// `object` with each region of other seen pixels (4-connected) of at most
+/// `max` pixels that object pixels enclose made object too. A region that
+/// touches the frame's edge or an unseen pixel (`rise` NaN) may run on
+/// beyond what the camera shows, so it stays.
+fn fill_enclosed(mut object: Vec<bool>, rise: &[f32], w: usize, h: usize, max: usize) -> Vec<bool> {
+    let free: Vec<bool> = object
+        .iter()
+        .zip(rise)
+        .map(|(&o, r)| !o && !r.is_nan())
+        .collect();
+    for region in super::components4(&free, w, h) {
+        if region.len() > max {
+            continue;
+        }
+        let open = region.iter().any(|&k| {
+            let (u, v) = (k % w, k / w);
+            let on_edge = u == 0 || v == 0 || u + 1 == w || v + 1 == h;
+            on_edge || super::neighbours4(k, w, h).any(|q| rise[q].is_nan())
+        });
+        if !open {
+            for k in region {
+                object[k] = true;
+            }
+        }
+    }
+    object
 }
 
 /// The view's geometry over the plane, for the side-face test.
@@ -767,6 +818,53 @@ mod tests {
             let mut depth = prediction(&mound);
             let r = refine_on_plane(&rgb, &mut depth, &cam, PLANE_Z, dark_loads).unwrap();
             assert_eq!(r.colour_objects, objects, "dark_loads {dark_loads}: {r:?}");
+        }
+    }
+
+    /// A load the tank top's colour, seen only by its red rim (its shading):
+    /// in a hold the rim's inside is the load, on a bench it stays table, and
+    /// a rim the frame's edge cuts open is filled in neither.
+    #[test]
+    fn a_rim_encloses_its_load_in_a_hold() {
+        let cam = camera();
+        let plane = plane_depth(&cam, 1.0);
+        // The rim: 3 pixels wide round a 30-pixel inside, at (u0, v0).
+        let rim_image = |u0: u32, v0: u32| {
+            let mut rng = Rng::new(5);
+            RgbImage::from_fn(320, 240, |u, v| {
+                let n = (rng.normal() * 3.0) as i32;
+                let (du, dv) = (u as i64 - u0 as i64, v as i64 - v0 as i64);
+                let in_box = |m: i64| (m..36 - m).contains(&du) && (m..36 - m).contains(&dv);
+                let c = if in_box(0) && !in_box(3) {
+                    [170, 40, 30]
+                } else {
+                    [60, 110, 160]
+                };
+                image::Rgb(c.map(|x| (x + n).clamp(0, 255) as u8))
+            })
+        };
+        let inside = |u0: u32, v0: u32| {
+            (0..320 * 240).filter(move |&k| {
+                let (u, v) = ((k % 320) as u32, (k / 320) as u32);
+                (u0 + 3..u0 + 33).contains(&u) && (v0 + 3..v0 + 33).contains(&v)
+            })
+        };
+        for (u0, v0, hold, filled) in [
+            (150, 100, true, true),
+            (150, 100, false, false),
+            (290, 100, true, false),
+        ] {
+            let rgb = rim_image(u0, v0);
+            let mut depth = plane.clone();
+            let r = refine_on_plane(&rgb, &mut depth, &cam, PLANE_Z, hold).unwrap();
+            assert_eq!(r.colour_objects, 1, "{r:?}");
+            let raised = inside(u0, v0).filter(|&k| depth[k] < plane[k]).count();
+            let all = inside(u0, v0).count();
+            if filled {
+                assert!(raised * 10 > all * 9, "hold: {raised} of {all} raised");
+            } else {
+                assert_eq!(raised, 0, "({u0}, {v0}), hold {hold}");
+            }
         }
     }
 
