@@ -2214,43 +2214,42 @@ fn a_view_smaller_than_the_grab_still_gets_a_bite() {
     assert_top_dig_succeeds(&eval_frame(11, 124), "seed 11 attempt 124");
 }
 
+/// A prediction's top is a guess: a 2 m load 4 m off the nadir of a camera
+/// 16 m up, predicted at 1.2 m. In a hold the jaws go down beside it to the
+/// tank top's clearance (5 % of the fingers), since fingertips held above
+/// the true top lose the load; without a workspace (a bench), and on measured
+/// heights, they grip the finger depth below the top they see.
 #[test]
-fn a_predictions_pick_in_a_hold_moves_up_its_ray_towards_the_loads_true_top() {
-    // A 1 m load 4 m off the nadir of a camera 16 m up, predicted at half its
-    // height, as the model puts a hold's loads: every top pixel keeps its ray,
-    // so the predicted top lies 3 % further out (x 4.13 for its centre).
+fn a_predictions_jaws_in_a_hold_go_down_to_the_free_space_under_them() {
     let cam = nadir_camera(0.0, 0.0, 16.0, 300.0);
     let load = SynthBox {
         c: [4.0, 0.0],
         half: [0.5, 0.3],
         yaw: 0.0,
-        height: 1.0,
+        height: 1.2,
     };
-    let mut predicted = render_boxes(&cam, &[load]);
-    let cz = 16.0f32;
-    for z in predicted.data.iter_mut().filter(|z| **z < cz - 1e-3) {
-        *z = cz - (cz - *z) / 2.0;
-    }
+    let depth = render_boxes(&cam, &[load]);
     let ws = test_workspace();
-    let pick_x = |workspace: Option<&Workspace>| {
-        let out = plan_depth(&predicted, &cam, &hold_gripper(), workspace, 0.0, true);
+    let gripper = hold_gripper();
+    let tips = |workspace: Option<&Workspace>, prediction: bool| {
+        let out = plan_depth(&depth, &cam, &gripper, workspace, 0.0, prediction);
         let g = top_grasp(&out);
-        assert!(g.position[1].abs() < 0.05, "{:?}", g.position);
-        assert!(g.position[2] < 0.6, "z stays as planned: {:?}", g.position);
-        g.position[0]
+        assert!((g.position[0] - 4.0).abs() < 0.3, "{:?}", g.position);
+        g.position[2] - g.features.grip_depth / 2.0
     };
-    // Without a workspace (the bench's case) the pick stays where the
-    // prediction put it; in a hold it moves up the ray to
-    // PREDICTED_HEIGHT_LIFT (1.3) × the height.
-    let (kept, moved) = (pick_x(None), pick_x(Some(&ws)));
-    assert!((kept - 4.133).abs() < 0.03, "kept at {kept}");
-    let lifted = quaygrasp::grasp::PREDICTED_HEIGHT_LIFT * 0.5;
-    let expected = 4.133 * (16.0 - lifted) / (16.0 - 0.5);
+    let down = tips(Some(&ws), true);
     assert!(
-        (moved - expected).abs() < 0.03,
-        "moved to {moved}, expected {expected}"
+        (down - 0.05 * gripper.finger_depth).abs() < 0.03,
+        "tips at {down}"
     );
-    assert!((moved - 4.0).abs() < 0.8 * (kept - 4.0).abs());
+    for (workspace, prediction) in [(None, true), (Some(&ws), false)] {
+        let tip = tips(workspace, prediction);
+        assert!(
+            tip > 0.5,
+            "workspace {}, prediction {prediction}: tips at {tip}",
+            workspace.is_some()
+        );
+    }
 }
 
 /// A screwdriver as the colour refinement of a prediction gives it

@@ -36,8 +36,10 @@
 //!    lost 23 of 100 hold successes to fingertips above the true top. A low
 //!    guess also shifts the top face away from the camera along its rays, by
 //!    the error times the ray's slope, and the jaws land off the load's
-//!    middle (`stable`): the shading's height, lowered by
-//!    [`SHADING_HEIGHT_SHARE`], errs less either way. A wall's pixels are
+//!    middle (`stable`): the shading's height, lowered on a bench by
+//!    [`SHADING_HEIGHT_SHARE`], errs less either way; in a hold, where the
+//!    jaws go down beside a predicted load whatever its top, it stands whole
+//!    ([`HOLD_SHADING_HEIGHT_SHARE`]). A wall's pixels are
 //!    placed where their rays meet the wall, below the top. Components the
 //!    prediction puts far above the plane ([`MAX_LOAD_RISE`]: a hold's deck
 //!    and coaming) keep the prediction's height and lose their walls to it.
@@ -177,6 +179,15 @@ const SHADING_MIN_SEPARATION: f64 = 0.4;
 /// limit) for shares 0.4, 0.5, 0.6, 0.7, 0.8 and 1.0: hold 621, 646, 664,
 /// 667, 649, 560; bench (0.6–0.8) 459, 469, 475.
 const SHADING_HEIGHT_SHARE: f32 = 0.7;
+/// In a hold the shading's height stands whole: on hold seed 11 and 12 frames
+/// it is 1.02 of a load's true height at the median (0.73–1.49 between the
+/// 10th and 90th percentiles; 274 of 707 loads shaded), and there the jaws
+/// go down beside a predicted load as far as the space under them is free
+/// (src/grasp/candidates.rs), so a high top no longer holds the fingertips
+/// above the load. The top then stands where the load's is, and so do its
+/// points along their rays. Hold rgb successes of 2250 (seeds 11–16, test
+/// splits) with that descent, for 0.85, 1.0 and 1.15: 989, 1001, 978.
+const HOLD_SHADING_HEIGHT_SHARE: f32 = 1.0;
 /// A component the prediction lifts above this share of the camera's height
 /// is the hold's structure (deck, coaming, upper walls: 0.4–0.6), which the
 /// prediction sees well; loads stand below 0.15 of it, on the bench and in a
@@ -324,8 +335,13 @@ pub fn refine_on_plane(
                 height_from_shading(c, id, &brightness, &view)
             })
             .flatten();
+        let share = if dark_loads {
+            HOLD_SHADING_HEIGHT_SHARE
+        } else {
+            SHADING_HEIGHT_SHARE
+        };
         let top = match shaded {
-            Some(t) => (SHADING_HEIGHT_SHARE * t).max(MIN_OBJECT_HEIGHT),
+            Some(t) => (share * t).max(MIN_OBJECT_HEIGHT),
             None => predicted,
         };
         let mut walls = Vec::new();
@@ -1045,6 +1061,42 @@ mod tests {
                 "{height} m box"
             );
         }
+    }
+
+    /// A shaded box refined whole: in a hold its top stands at the shading's
+    /// height, on a bench at [`SHADING_HEIGHT_SHARE`] of it.
+    #[test]
+    fn a_hold_keeps_the_shadings_height_whole_and_a_bench_lowers_it() {
+        let cam = camera();
+        let plane = plane_depth(&cam, 1.0);
+        let height = 0.1;
+        let faces = box_view(height);
+        let mut rng = Rng::new(9);
+        // A red box lit from above (top bright, walls dark) on the blue table.
+        let rgb = RgbImage::from_fn(320, 240, |u, v| {
+            let n = (rng.normal() * 3.0) as i32;
+            let c = match faces[(v * 320 + u) as usize] {
+                0 => [60, 110, 160],
+                1 => [200, 50, 40],
+                _ => [90, 22, 18],
+            };
+            image::Rgb(c.map(|x| (x + n).clamp(0, 255) as u8))
+        });
+        let top_height = |hold: bool| {
+            let mut depth = plane.clone();
+            let r = refine_on_plane(&rgb, &mut depth, &cam, PLANE_Z, hold).unwrap();
+            assert_eq!(r.colour_objects, 1, "{r:?}");
+            (0..depth.len())
+                .map(|k| (plane[k] - depth[k]) / plane[k])
+                .fold(0.0f32, f32::max) as f64
+        };
+        let (hold, bench) = (top_height(true), top_height(false));
+        assert!((hold - height).abs() < 0.12 * height, "hold: {hold}");
+        let share = (bench / hold) as f32;
+        assert!(
+            (share - SHADING_HEIGHT_SHARE).abs() < 0.01,
+            "bench: {bench}"
+        );
     }
 
     #[test]

@@ -615,50 +615,6 @@ pub(crate) fn top_down_grasp(
     }
 }
 
-/// A prediction alone puts a hold's loads at about half their height (model
-/// card; the refinement's note: 0.48 of the truth at the median, 0.11–1.65
-/// between the 10th and 90th percentiles), and each of a load's points lies
-/// on its own pixel's ray, so an oblique view also pushes the load's top out
-/// from the camera by the height error times the ray's slope: the jaws land
-/// beside the load's centre or off it. Picks planned on a prediction in a hold
-/// are moved along the ray through their top to this multiple of their
-/// height; the height, grip and commanded z stay as planned (jaws sent low
-/// only go deeper). The neighbours the jaws were checked against are pushed
-/// out with them, so the checks hold in the moved plan too.
-/// Hold rgb successes of 375 (test, calibration split) for seeds 11, 12, 13:
-/// 101, 97; 94, 100; 85, 98 without, 109, 100; 105, 96; 96, 105 with 1.5
-/// (seed 11: 1.3 → 105, 99; 1.7 → 110, 97; 2.0 → 102, 86). On the bench the
-/// refinement's tops from the image fare worse moved (seed 11: 74, 76 → 68,
-/// 64), so a view without a workspace keeps its positions. Re-swept in the
-/// thirtieth pass, with the jaws on the footprint's centroid and the lower
-/// least object height (src/depth/refine.rs), over seeds 11–16 (2250 test
-/// attempts) for 1.0, 1.15, 1.3, 1.5, 1.7: 728, 766, 801, 791, 779.
-pub const PREDICTED_HEIGHT_LIFT: f64 = 1.3;
-
-/// Moves `pick` (and its load's centre) along the camera ray through its top
-/// (its height above `floor`) to `lift` times that height above the floor;
-/// z and every other field stay. Picks only: a dig's height is the
-/// material's level, not a top.
-fn lift_along_ray(pick: &mut Grasp, camera: &CameraModel, floor: &fit::PlaneFit, lift: f64) {
-    let c = camera.centre();
-    let height = pick.features.height;
-    let lift_xy = |p: &mut [f64; 3]| {
-        let floor_z = floor.z_at(p[0], p[1]);
-        let (top, wanted) = (floor_z + height, floor_z + lift * height);
-        let dz = top - c.z;
-        // A top seen from above, lifted to a height still below the camera.
-        if dz < -1e-6 && wanted < c.z {
-            let t = (wanted - c.z) / dz;
-            p[0] = c.x + t * (p[0] - c.x);
-            p[1] = c.y + t * (p[1] - c.y);
-        }
-    };
-    lift_xy(&mut pick.position);
-    if let Some(centre) = &mut pick.object_centre {
-        lift_xy(centre);
-    }
-}
-
 /// Plans grasps for one frame; see the module docs.
 pub fn plan(req: &PlanRequest) -> PlanOutput {
     let mut out = PlanOutput::default();
@@ -829,16 +785,6 @@ pub fn plan(req: &PlanRequest) -> PlanOutput {
     } else {
         Vec::new()
     };
-    // A prediction's picks in a hold stand too low: lifted along their rays.
-    let lift_predicted = |picks: &mut [Grasp]| {
-        if req.prediction_only && ws.is_some() {
-            for pick in picks {
-                lift_along_ray(pick, &cam, &floor.plane, PREDICTED_HEIGHT_LIFT);
-            }
-        }
-    };
-    // Before the digs join: `grasps` holds picks only here.
-    lift_predicted(&mut grasps);
     // A grab bite is only planned into a known hold: without the hatch opening
     // it cannot be checked for the coaming, and a bench or deck has no bulk.
     if ws.is_some() && tool_digs != Some(false) {
@@ -865,7 +811,6 @@ pub fn plan(req: &PlanRequest) -> PlanOutput {
             ..ctx
         };
         grasps = candidates::picks(&ctx, &mut RejectCounts::default());
-        lift_predicted(&mut grasps);
         out.diagnostics.last_resort = true;
     }
     out.diagnostics.rejected = rejected;
