@@ -2252,6 +2252,37 @@ fn a_predictions_jaws_in_a_hold_go_down_to_the_free_space_under_them() {
     }
 }
 
+/// A predicted "load" 6 m tall under a camera 16 m up stands higher than a
+/// quarter of the camera's height: most likely the hold's structure. Beside
+/// a 1 m load it is not planned; alone it is, as the last resort; on measured
+/// heights it is planned as any load.
+#[test]
+fn a_predicted_top_as_high_as_structure_is_planned_only_when_nothing_else_is() {
+    let cam = nadir_camera(0.0, 0.0, 16.0, 300.0);
+    let tall = SynthBox {
+        c: [-3.0, 0.0],
+        half: [0.5, 0.3],
+        yaw: 0.0,
+        height: 6.0,
+    };
+    let load = SynthBox {
+        c: [3.0, 0.0],
+        half: [0.5, 0.3],
+        yaw: 0.0,
+        height: 1.0,
+    };
+    let ws = test_workspace();
+    let g = hold_gripper();
+    let on_tall = |out: &PlanOutput| out.grasps.iter().any(|p| p.position[0] < 0.0);
+    let both = render_boxes(&cam, &[tall, load]);
+    let predicted = plan_depth(&both, &cam, &g, Some(&ws), 0.0, true);
+    assert!(!predicted.grasps.is_empty() && !on_tall(&predicted));
+    assert_eq!(predicted.diagnostics.rejected.structure, 1);
+    assert!(on_tall(&plan_depth(&both, &cam, &g, Some(&ws), 0.0, false)));
+    let alone = plan_depth(&render_boxes(&cam, &[tall]), &cam, &g, Some(&ws), 0.0, true);
+    assert!(on_tall(&alone) && alone.diagnostics.last_resort);
+}
+
 /// A screwdriver as the colour refinement of a prediction gives it
 /// (src/depth/refine.rs): one flat top 2 cm high over its whole outline, a
 /// handle 3 cm wide and a shaft 8 mm wide along the same axis. The jaws centre

@@ -195,8 +195,9 @@ const HOLD_SHADING_HEIGHT_SHARE: f32 = 1.0;
 /// With the shading's height on every component, hold rgb frames' depth had an
 /// AbsRel of 0.076 (0.050 before the shading; a deck seen as one component was
 /// put at a tenth of its height), and with this limit 0.050 again; successes
-/// as above 667 → 666, at 0.15 662.
-const MAX_LOAD_RISE: f32 = 0.25;
+/// as above 667 → 666, at 0.15 662. The planner plans a predicted pick
+/// topped this high only when nothing else is (src/grasp/mod.rs).
+pub const MAX_LOAD_RISE: f32 = 0.25;
 /// A component this many times longer than it is wide in the image (the
 /// square root of its pixels' principal variances) is most likely a round load
 /// lying down (a bottle, a drill bit, a pipe bundle), whose top is a crest,
