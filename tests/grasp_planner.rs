@@ -2259,18 +2259,13 @@ fn a_predictions_jaws_in_a_hold_go_down_to_the_free_space_under_them() {
 #[test]
 fn a_predicted_top_as_high_as_structure_is_planned_only_when_nothing_else_is() {
     let cam = nadir_camera(0.0, 0.0, 16.0, 300.0);
-    let tall = SynthBox {
-        c: [-3.0, 0.0],
+    let block_at = |x: f64, height: f64| SynthBox {
+        c: [x, 0.0],
         half: [0.5, 0.3],
         yaw: 0.0,
-        height: 6.0,
+        height,
     };
-    let load = SynthBox {
-        c: [3.0, 0.0],
-        half: [0.5, 0.3],
-        yaw: 0.0,
-        height: 1.0,
-    };
+    let (tall, load) = (block_at(-3.0, 6.0), block_at(3.0, 1.0));
     let ws = test_workspace();
     let g = hold_gripper();
     let on_tall = |out: &PlanOutput| out.grasps.iter().any(|p| p.position[0] < 0.0);
