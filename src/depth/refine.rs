@@ -265,8 +265,12 @@ pub fn refine_on_plane(
         })
         .collect();
     let seen = rise.iter().filter(|r| !r.is_nan()).count();
-    // `dark_loads` is the hold.
-    let on_plane_tolerance = if dark_loads { HOLD_ON_PLANE } else { ON_PLANE };
+    // `dark_loads` is the hold, which has its own tolerance and shading share.
+    let (on_plane_tolerance, shading_share) = if dark_loads {
+        (HOLD_ON_PLANE, HOLD_SHADING_HEIGHT_SHARE)
+    } else {
+        (ON_PLANE, SHADING_HEIGHT_SHARE)
+    };
     let on_plane: Vec<bool> = rise.iter().map(|&r| r.abs() < on_plane_tolerance).collect();
     let plane_share = on_plane.iter().filter(|&&b| b).count() as f64 / seen.max(1) as f64;
     if plane_share < MIN_PLANE_SHARE {
@@ -336,13 +340,8 @@ pub fn refine_on_plane(
                 height_from_shading(c, id, &brightness, &view)
             })
             .flatten();
-        let share = if dark_loads {
-            HOLD_SHADING_HEIGHT_SHARE
-        } else {
-            SHADING_HEIGHT_SHARE
-        };
         let top = match shaded {
-            Some(t) => (share * t).max(MIN_OBJECT_HEIGHT),
+            Some(t) => (shading_share * t).max(MIN_OBJECT_HEIGHT),
             None => predicted,
         };
         let mut walls = Vec::new();
